@@ -15,6 +15,9 @@ PACKAGES=(ring_sensor_msgs ring_sensor_sim ring_sensor_daq ring_sensor_estimator
 cd "$ROOT"
 mkdir -p "$STAMPS"
 t0=$(date +%s)
+# One set-up at a time per checkout (tests, the demo and developers may start it together).
+exec 9>"$STAMPS/.lock"
+flock 9
 
 pick_python() {
   if [ -n "${PYTHON:-}" ]; then echo "$PYTHON"; return; fi
