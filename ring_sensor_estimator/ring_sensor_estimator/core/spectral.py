@@ -1,0 +1,378 @@
+"""Motor frequency and vibration amplitude from a window of accelerometer samples.
+
+Method (plain numpy/scipy, no ROS):
+
+1. **Masking.** Non-finite samples (missing, NaN) are excluded. Samples at or beyond the
+   sensor range (``clip_level``) are *clipped*: their value says only "at least this
+   much", so they are excluded from the fit (the unclipped samples of a clipped sinusoid
+   still follow the sinusoid exactly, so amplitude and frequency stay unbiased even above
+   the range). With ``clip_level=None`` flat tops (the window's maximum or minimum value
+   repeated at least ``auto_clip_run`` times) are treated as clipped.
+2. **Coarse search.** Hann-windowed, zero-padded periodogram of the de-meaned samples
+   (missing samples set to zero). The fundamental is searched within the physical speed
+   range ``[w_min, w_max]`` (the motor cannot turn faster than its free speed): the
+   strongest line in ``[w_min, harmonic_order * w_max]`` is found, and the lowest
+   significant line at ``peak / k`` (k = harmonic_order ... 1) inside ``[w_min, w_max]``
+   is taken as the fundamental, so a harmonic that is stronger than the fundamental
+   (clipping, speed ripple) is not mistaken for the motor speed. A line is *significant*
+   when its periodogram power exceeds ``detection_threshold`` times the mean noise power
+   per bin (estimated from the spectrum's median) and ``-harmonic_rel_db`` dB of the
+   strongest line.
+3. **Interpolation.** Gaussian (log-parabolic) interpolation of the peak gives a start
+   well inside one DFT bin.
+4. **Maximum-likelihood refinement.** For white Gaussian noise the ML estimate is the
+   nonlinear least-squares fit of ``c + sum_h a_h cos(h w n) + b_h sin(h w n)`` to the
+   unmasked samples. The linear parameters are solved exactly for each ``w`` (variable
+   projection) and the concentrated residual is minimised over ``w`` within +-1 bin of
+   the start (bounded Brent). Harmonics h >= 2 are included only where the periodogram
+   shows them (they then also carry frequency information).
+5. **Uncertainty.** The covariance is ``sigma^2 (J^T J)^-1`` at the solution, with
+   ``sigma^2`` the residual variance and J the Jacobian of the model over the samples
+   actually used (so masks and gaps are accounted for). For a pure sinusoid over N
+   contiguous samples this equals the Cramer-Rao bound
+   ``var(w) = 24 sigma^2 / (A^2 N (N^2 - 1))`` [rad^2/sample^2] and ``var(A) = 2 sigma^2/N``
+   (see :func:`crb_frequency_variance` for the factor 2 against the 12 sigma^2 form).
+
+Units: frequencies in rad/s, amplitudes in the unit of the samples (m/s^2).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .flags import FLAG_NO_SIGNAL, FLAG_SATURATED, FLAG_GAP
+
+__all__ = ['ToneEstimate', 'SpectralConfig', 'estimate_tone', 'crb_frequency_variance',
+           'crb_amplitude_variance',
+           'clip_mask', 'FIT_FLAG_FEW_SAMPLES', 'FIT_FLAG_HEAVY_CLIPPING']
+
+#: Extra, estimator-internal bits (above the message's flag bits, never published).
+FIT_FLAG_FEW_SAMPLES = 1 << 16     # too few usable samples for a fit
+FIT_FLAG_HEAVY_CLIPPING = 1 << 17  # most samples clipped, fit from the few unclipped ones
+
+
+@dataclass(frozen=True)
+class SpectralConfig:
+    """Settings of :func:`estimate_tone` (all frequencies in rad/s)."""
+
+    w_min: float = 2.0 * np.pi * 5.0      # lowest speed searched [rad/s]
+    w_max: float = 2.0 * np.pi * 500.0    # highest speed searched [rad/s] (free speed + margin)
+    harmonic_order: int = 4               # sub-harmonic check down to peak / harmonic_order
+    fit_harmonics: int = 5                # harmonics the ML fit may include (1 = fundamental only)
+    detection_threshold: float = 30.0     # line power / mean noise power per bin (~15 dB)
+    harmonic_rel_db: float = 40.0         # a line weaker than peak - this [dB] is ignored
+    zero_pad: int = 4                     # zero-padding factor of the coarse DFT
+    min_samples: int = 32                 # fewer usable samples -> no fit
+    min_cycles: float = 2.0               # window must span this many periods of w_min
+    auto_clip_run: int = 3                # flat-top detection when clip_level is None
+    min_unclipped_fraction: float = 0.15  # below this the fit is flagged heavy clipping
+
+    def validate(self):
+        if not (np.isfinite(self.w_min) and self.w_min > 0):
+            raise ValueError(f'w_min must be > 0 rad/s, got {self.w_min}')
+        if not (np.isfinite(self.w_max) and self.w_max > self.w_min):
+            raise ValueError(f'w_max must be > w_min = {self.w_min} rad/s, got {self.w_max}')
+        if self.harmonic_order < 1 or self.fit_harmonics < 1:
+            raise ValueError('harmonic_order and fit_harmonics must be >= 1')
+        if self.detection_threshold <= 1.0:
+            raise ValueError(f'detection_threshold must be > 1, got {self.detection_threshold}')
+        return self
+
+
+@dataclass
+class ToneEstimate:
+    """Result of :func:`estimate_tone`. NaN fields when no line was found."""
+
+    frequency: float = float('nan')            # [rad/s] fundamental (motor speed)
+    frequency_variance: float = float('nan')   # [rad^2/s^2]
+    amplitude: float = float('nan')            # [unit of samples] amplitude of the fundamental
+    amplitude_variance: float = float('nan')
+    phase: float = float('nan')                # [rad] of the fundamental at the window centre
+    offset: float = float('nan')               # mean (DC, gravity) of the fit
+    noise_variance: float = float('nan')       # residual variance per sample
+    snr_db: float = float('nan')               # 10 log10(A^2 / (2 sigma^2))
+    harmonics: tuple = ()                      # amplitudes of the fitted harmonics h = 2, 3, ...
+    n_samples: int = 0                         # samples in the window
+    n_used: int = 0                            # samples used by the fit
+    n_clipped: int = 0
+    n_missing: int = 0
+    coarse_frequency: float = float('nan')     # [rad/s] interpolated DFT start value
+    flags: int = 0                             # FLAG_* bits of StiffnessEstimate + FIT_FLAG_*
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ok(self):
+        return np.isfinite(self.frequency) and not (self.flags & (FLAG_NO_SIGNAL | FIT_FLAG_FEW_SAMPLES))
+
+
+def crb_frequency_variance(amplitude, noise_variance, n, sample_rate=1.0):
+    """Cramer-Rao bound of the frequency of a real sinusoid in white noise [rad^2/s^2].
+
+    For ``x[n] = A cos(w n + phi) + e[n]``, ``e`` white with variance ``sigma^2``, and
+    unknown A, w, phi (Kay, *Fundamentals of Statistical Signal Processing I*, Ex. 3.14):
+    ``var(w) >= 12 / (eta N (N^2 - 1))`` rad^2/sample^2 with ``eta = A^2 / (2 sigma^2)``,
+    i.e. ``24 sigma^2 / (A^2 N (N^2 - 1))``, times ``sample_rate^2`` for rad^2/s^2.
+
+    Note: the often quoted ``12 sigma^2 / (A^2 N (N^2 - 1))`` is the same bound written
+    with ``eta = A^2 / sigma^2`` (or for a complex exponential in complex noise of total
+    variance ``2 sigma^2``); for a real sinusoid with real noise variance ``sigma^2`` it is
+    a factor 2 too small, i.e. not attainable.
+    """
+    n = float(n)
+    return 24.0 * noise_variance / (amplitude ** 2 * n * (n * n - 1.0)) * sample_rate ** 2
+
+
+def crb_amplitude_variance(noise_variance, n):
+    """Cramer-Rao bound of the amplitude of a real sinusoid in white noise: 2 sigma^2 / N."""
+    return 2.0 * noise_variance / float(n)
+
+
+def clip_mask(x, clip_level=None, auto_clip_run=3):
+    """Boolean mask of clipped samples (NaN samples are never 'clipped').
+
+    ``clip_level > 0``: samples with ``|x| >= clip_level`` (with a relative tolerance of
+    1e-6 so a float32 copy of the range counts). ``clip_level`` 0 or None: flat tops, i.e.
+    the window's max (min) value if it occurs at least ``auto_clip_run`` times.
+    """
+    x = np.asarray(x, dtype=float)
+    finite = np.isfinite(x)
+    mask = np.zeros(x.shape, dtype=bool)
+    if not finite.any():
+        return mask
+    if clip_level is not None and clip_level > 0:
+        mask[finite] = np.abs(x[finite]) >= clip_level * (1.0 - 1e-6)
+        return mask
+    xf = x[finite]
+    hi, lo = xf.max(), xf.min()
+    if hi == lo:
+        return mask
+    for v in (hi, lo):
+        eq = finite & (x == v)
+        if eq.sum() >= auto_clip_run:
+            mask |= eq
+    return mask
+
+
+def _design(w, n, harmonics):
+    """Design matrix [1, cos(h w n), sin(h w n) ...] for harmonic numbers ``harmonics``."""
+    cols = [np.ones_like(n)]
+    for h in harmonics:
+        ph = h * w * n
+        cols.append(np.cos(ph))
+        cols.append(np.sin(ph))
+    return np.column_stack(cols)
+
+
+def _design_multi(ws, n):
+    """Design matrix [1, cos(w_i n), sin(w_i n) ...] for independent lines ws."""
+    cols = [np.ones_like(n)]
+    for w in ws:
+        cols.append(np.cos(w * n))
+        cols.append(np.sin(w * n))
+    return np.column_stack(cols)
+
+
+def _solve(w, n, y, harmonics):
+    a = _design(w, n, harmonics)
+    coef, *_ = np.linalg.lstsq(a, y, rcond=None)
+    r = y - a @ coef
+    return coef, float(r @ r)
+
+
+def estimate_tone(samples, sample_rate, config=None, *, clip_level=None, valid=None):
+    """Estimate the fundamental of the vibration in ``samples``.
+
+    samples: 1-D array on a uniform grid (NaN = missing sample).
+    sample_rate: [Hz].
+    config: :class:`SpectralConfig` (search range etc.).
+    clip_level: sensor full-scale range in the unit of the samples (None/0: detect flat tops).
+    valid: optional boolean mask of usable samples (False = missing).
+    Returns a :class:`ToneEstimate`.
+    """
+    cfg = (config or SpectralConfig()).validate()
+    fs = float(sample_rate)
+    if not (np.isfinite(fs) and fs > 0):
+        raise ValueError(f'sample_rate must be > 0 Hz, got {sample_rate}')
+    x = np.asarray(samples, dtype=float).ravel()
+    n_total = x.size
+    finite = np.isfinite(x)
+    if valid is not None:
+        finite &= np.asarray(valid, dtype=bool).ravel()
+    clipped = clip_mask(np.where(finite, x, np.nan), clip_level, cfg.auto_clip_run)
+    use = finite & ~clipped
+    est = ToneEstimate(n_samples=n_total, n_used=int(use.sum()), n_clipped=int(clipped.sum()),
+                       n_missing=int(n_total - finite.sum()))
+    if est.n_clipped:
+        est.flags |= FLAG_SATURATED
+    if est.n_missing:
+        est.flags |= FLAG_GAP
+    if est.n_used < cfg.min_samples or n_total < cfg.min_samples:
+        est.flags |= FIT_FLAG_FEW_SAMPLES | FLAG_NO_SIGNAL
+        return est
+    if finite.sum() and est.n_used < cfg.min_unclipped_fraction * finite.sum():
+        est.flags |= FIT_FLAG_HEAVY_CLIPPING
+
+    # --- 2. coarse search on the zero-padded Hann periodogram (all finite samples) ------
+    nyq = np.pi * fs                                  # [rad/s]
+    w_min = cfg.w_min
+    w_max = min(cfg.w_max, 0.98 * nyq)
+    if n_total / fs < cfg.min_cycles * 2.0 * np.pi / w_min:
+        # the window is too short for the lowest speeds: raise the lower limit
+        w_min = cfg.min_cycles * 2.0 * np.pi * fs / n_total
+    if w_min >= w_max:
+        est.flags |= FLAG_NO_SIGNAL
+        est.extra['reason'] = 'window too short for the speed range'
+        return est
+    mean = x[finite].mean()
+    xc = np.where(finite, x - mean, 0.0)
+    nfft = int(2 ** np.ceil(np.log2(n_total * cfg.zero_pad)))
+    win = np.hanning(n_total)
+    spec = np.abs(np.fft.rfft(xc * win, nfft)) ** 2
+    dw = 2.0 * np.pi * fs / nfft                      # [rad/s] per padded bin
+    # mean noise power per bin from the median (exponential distribution: mean = median/ln2)
+    noise = np.median(spec[1:]) / np.log(2.0)
+    noise = max(noise, np.finfo(float).tiny)
+    k_lo = max(1, int(np.floor(w_min / dw)))
+    k_hi_ext = min(len(spec) - 2, int(np.ceil(min(cfg.harmonic_order * w_max, 0.98 * nyq) / dw)))
+    k_hi = min(len(spec) - 2, int(np.ceil(w_max / dw)))
+    seg = spec[k_lo:k_hi_ext + 1]
+    if seg.size == 0:
+        est.flags |= FLAG_NO_SIGNAL
+        return est
+    k_peak = k_lo + int(np.argmax(seg))
+    p_peak = spec[k_peak]
+    rel = 10.0 ** (-cfg.harmonic_rel_db / 10.0)
+
+    def significant(p):
+        return p >= cfg.detection_threshold * noise and p >= rel * p_peak
+
+    bin_pad = nfft / n_total                          # padded bins per DFT resolution bin
+    n_idx = np.arange(n_total, dtype=float) - 0.5 * (n_total - 1)   # centred index
+    nu, yu = n_idx[use], x[use]
+
+    def local_peak(centre, half):
+        """Index of a local maximum of the periodogram within centre +- half, or None."""
+        a = max(k_lo, int(np.floor(centre - half)))
+        b = min(len(spec) - 2, int(np.ceil(centre + half)))
+        if b < a:
+            return None
+        kk = a + int(np.argmax(spec[a:b + 1]))
+        if spec[kk] >= spec[kk - 1] and spec[kk] >= spec[kk + 1]:
+            return kk
+        return None
+
+    def line_z(ws, j):
+        """Significance of line j in a joint least-squares fit of lines ws [rad/sample]
+        on the samples used: (a, b) Mahalanobis norm / 2, ~ Exp(1) if there is no line.
+        Exact for masks and gaps (no spectral leakage through the holes)."""
+        a = _design_multi(ws, nu)
+        coef, *_ = np.linalg.lstsq(a, yu, rcond=None)
+        r = yu - a @ coef
+        s2 = max(float(r @ r) / max(1, len(yu) - a.shape[1]), np.finfo(float).tiny)
+        cov = s2 * np.linalg.pinv(a.T @ a)
+        sl = slice(1 + 2 * j, 3 + 2 * j)
+        p = coef[sl]
+        amp2 = [float(coef[1 + 2 * i] ** 2 + coef[2 + 2 * i] ** 2) for i in range(len(ws))]
+        try:
+            z = 0.5 * float(p @ np.linalg.solve(cov[sl, sl], p))
+        except np.linalg.LinAlgError:
+            z = 0.0
+        return z, amp2
+
+    def significant_line(ws, j):
+        z, amp2 = line_z(ws, j)
+        return z >= cfg.detection_threshold and amp2[j] >= rel * max(amp2)
+
+    k_fund = None
+    w_peak = k_peak * dw / fs
+    for k in range(cfg.harmonic_order, 1, -1):
+        centre = k_peak / k
+        if centre < k_lo or centre > k_hi:
+            continue
+        kk = local_peak(centre, max(1.0, 0.6 * bin_pad))
+        if kk is None or spec[kk] < cfg.detection_threshold * noise:
+            continue
+        if significant_line([kk * dw / fs, w_peak], 0):
+            k_fund = kk
+            break
+    if k_fund is None and k_lo <= k_peak <= k_hi:
+        k_fund = k_peak if spec[k_peak] >= cfg.detection_threshold * noise else None
+    if k_fund is None:
+        # strongest line is outside [w_min, w_max] without an in-range sub-harmonic:
+        # take the strongest in-range line if it is significant
+        inrange = spec[k_lo:k_hi + 1]
+        kk = k_lo + int(np.argmax(inrange))
+        if (inrange.size and spec[kk] >= cfg.detection_threshold * noise
+                and significant_line([kk * dw / fs], 0)):
+            k_fund = kk
+    if k_fund is None:
+        est.flags |= FLAG_NO_SIGNAL
+        est.extra['peak_to_noise'] = float(p_peak / noise)
+        return est
+
+    # --- 3. Gaussian interpolation (log-parabola through the three bins) ---------------
+    lm, l0, lp = np.log(spec[k_fund - 1:k_fund + 2] + noise * 1e-12)
+    den = lm - 2.0 * l0 + lp
+    delta = 0.5 * (lm - lp) / den if den < 0 else 0.0
+    delta = float(np.clip(delta, -0.5, 0.5))
+    w0 = (k_fund + delta) * dw                        # [rad/s]
+    est.coarse_frequency = w0
+    est.extra['peak_to_noise'] = float(spec[k_fund] / noise)
+
+    # harmonics visible in the spectrum at h * w0 (h >= 2) that a joint fit confirms
+    # join the fit (a line near, but not at, a multiple is interference: left out)
+    harmonics = [1]
+    wn0 = w0 / fs                                     # rad/sample
+    for h in range(2, cfg.fit_harmonics + 1):
+        kc = h * (k_fund + delta)
+        if h * w0 >= 0.95 * nyq or kc + 2 >= len(spec):
+            break
+        kk = local_peak(kc, max(1.0, 0.6 * bin_pad))
+        if kk is None or spec[kk] < cfg.detection_threshold * noise:
+            continue
+        ws = [hh * wn0 for hh in harmonics] + [h * wn0]
+        if significant_line(ws, len(ws) - 1):
+            harmonics.append(h)
+
+    # --- 4. ML (nonlinear least squares) refinement on the unmasked samples -------------
+    bin_w = 2.0 * np.pi / n_total
+    lo, hi = max(wn0 - bin_w, 0.5 * w_min / fs), min(wn0 + bin_w, np.pi / max(harmonics) * 0.999)
+    res = minimize_scalar(lambda wn: _solve(wn, nu, yu, harmonics)[1], bounds=(lo, hi),
+                          method='bounded', options={'xatol': 1e-10 * np.pi})
+    wn_hat = float(res.x)
+    # guard: a bounded minimiser may stop at an edge if the start was off; accept anyway
+    coef, rss = _solve(wn_hat, nu, yu, harmonics)
+
+    # --- 5. covariance sigma^2 (J^T J)^-1 over the samples used ------------------------
+    n_par = 1 + 2 * len(harmonics) + 1
+    dof = max(1, est.n_used - n_par)
+    sigma2 = rss / dof
+    a_mat = _design(wn_hat, nu, harmonics)
+    dmodel_dw = np.zeros_like(nu)
+    for i, h in enumerate(harmonics):
+        ah, bh = coef[1 + 2 * i], coef[2 + 2 * i]
+        ph = h * wn_hat * nu
+        dmodel_dw += h * nu * (-ah * np.sin(ph) + bh * np.cos(ph))
+    jac = np.column_stack([dmodel_dw, a_mat])
+    try:
+        cov = sigma2 * np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        cov = np.full((jac.shape[1], jac.shape[1]), np.inf)
+    a1, b1 = coef[1], coef[2]
+    amp = float(np.hypot(a1, b1))
+    g = np.array([a1, b1]) / amp if amp > 0 else np.zeros(2)
+    var_amp = float(g @ cov[2:4, 2:4] @ g)
+
+    est.frequency = wn_hat * fs
+    est.frequency_variance = float(cov[0, 0]) * fs * fs
+    est.amplitude = amp
+    est.amplitude_variance = var_amp
+    est.phase = float(np.arctan2(-b1, a1))
+    est.offset = float(coef[0])
+    est.noise_variance = float(sigma2)
+    est.snr_db = float(10.0 * np.log10(amp * amp / (2.0 * sigma2))) if sigma2 > 0 else float('inf')
+    est.harmonics = tuple(float(np.hypot(coef[1 + 2 * i], coef[2 + 2 * i]))
+                          for i in range(1, len(harmonics)))
+    est.extra['harmonic_numbers'] = tuple(harmonics)
+    return est
