@@ -56,10 +56,8 @@ class SerialDevice(Device):
             raise DeviceNotFound(f'serial port {self.port!r} cannot be opened: {exc}') from exc
         self.parser.reset_stream()
         self._last_data = time.monotonic()
-        try:
-            self._ser.reset_input_buffer()
-        except Exception:
-            pass
+        # note: pyserial's open() flushes the OS input buffer (tcflush), so samples the
+        # device sent before the port was opened are not seen; the sample index shows it
 
     def _close(self):
         ser, self._ser = self._ser, None
