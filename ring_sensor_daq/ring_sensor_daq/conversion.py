@@ -18,19 +18,21 @@ from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
-try:  # one home for the constant if the model library exports it
-    from ring_sensor_sim.model import STANDARD_GRAVITY  # type: ignore  # noqa: F401
-except Exception:  # pragma: no cover - depends on the sibling package's state
-    #: [m/s^2] standard gravity (CGPM 1901, exact). Defined here only because
-    #: ring_sensor_sim does not export it.
+try:  # one home for the sensor constants: the simulator's measurement model
+    from ring_sensor_sim.sensor import (MMA7361L_SENSITIVITY, MMA7361L_ZERO_G,
+                                        STANDARD_GRAVITY)
+except ImportError:  # pragma: no cover - only while ring_sensor_sim.sensor is absent
+    #: [m/s^2] standard gravity (CGPM 1901, exact)
     STANDARD_GRAVITY = 9.80665
+    #: MMA7361L typical sensitivity [V/g] per g-Select range [g] (data sheet, Vdd = 3.3 V)
+    MMA7361L_SENSITIVITY = {1.5: 0.800, 6.0: 0.206}
+    #: MMA7361L zero-g output [V] = Vdd / 2 at Vdd = 3.3 V
+    MMA7361L_ZERO_G = 1.65
 
 AXES = ('x', 'y', 'z')
 
-#: MMA7361L nominal values at Vdd = 3.3 V.
-MMA7361L_VDD = 3.3                     # [V]
-MMA7361L_ZERO_G = MMA7361L_VDD / 2.0   # [V]
-MMA7361L_SENSITIVITY = {1.5: 0.800, 6.0: 0.206}   # range [g] -> [V/g]
+#: [V] MMA7361L supply (Pololu carrier regulator); its output spans 0 .. Vdd
+MMA7361L_VDD = 2.0 * MMA7361L_ZERO_G
 
 
 class ConversionError(ValueError):

@@ -165,7 +165,7 @@ def parse_args(argv=None):
     p.add_argument('--frame-samples', type=int, default=100, help='samples per frame')
     p.add_argument('--axes', default='z', help='channels, e.g. z or xyz')
     p.add_argument('--vibration-axis', default='z')
-    p.add_argument('--range-g', type=float, default=1.5, help='MMA7361L range: 1.5 or 6')
+    p.add_argument('--range-g', type=float, default=6.0, help='MMA7361L range [g]: 1.5 or 6')
     p.add_argument('--adc-bits', type=int, default=12)
     p.add_argument('--vref', type=float, default=3.3, help='[V] ADC reference')
     p.add_argument('--signal', choices=('auto', 'model', 'sine'), default='auto')

@@ -37,7 +37,7 @@ class Emulator:
         env = dict(os.environ)
         env['PYTHONPATH'] = os.pathsep.join([PKG_DIR, env.get('PYTHONPATH', '')])
         cmd = [sys.executable, '-m', 'ring_sensor_daq.emulator', '--link', self.link,
-               '--signal', 'sine', '--sample-rate', str(RATE), '--frame-samples', str(FRAME),
+               '--signal', 'sine', '--range-g', '1.5', '--sample-rate', str(RATE), '--frame-samples', str(FRAME),
                '--amplitude', str(AMPLITUDE), '--frequency', str(FREQUENCY),
                '--log', self.log, '--stats', self.stats] + list(args)
         self.proc = subprocess.Popen(cmd, env=env, start_new_session=True,
