@@ -23,3 +23,10 @@ __all__ = [
     'steady_map', 'spin_up_speed', 'spin_up', 'SpinUp', 'SteadyState', 'SteadyMap',
     'hysteresis', 'Hysteresis', 'response_amplitude', 'load_torque', 'drive_torque',
 ]
+
+from . import studies  # noqa: E402  (analyses: motor curves, sweeps, optimization)
+from .studies import (beam_sweep, grid_sweep, motor_curves, optimize, ring_sweep,  # noqa: E402
+                      sensitivity, voltage_speed)
+
+__all__ += ['studies', 'beam_sweep', 'grid_sweep', 'motor_curves', 'optimize', 'ring_sweep',
+            'sensitivity', 'voltage_speed']
