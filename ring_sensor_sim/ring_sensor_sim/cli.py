@@ -1,0 +1,426 @@
+"""``model``: command-line entry to the ring-sensor dynamic model (JSON on stdout).
+
+Subcommands: steady, simulate, sweep, optimize, presets. Run ``model <cmd> --help``.
+Errors print a JSON object {"error", "field", "value", "allowed"} on stderr, exit code 2.
+All keys are documented in ring_sensor_sim/README.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import List, Optional
+
+import numpy as np
+
+from .model import (G, RPM_PER_RAD_S, Configuration, ModelParameterError, MotorParams,
+                    presets, spin_up, stationary_speeds)
+from .model import studies
+from .model.dynamics import DEFAULT_MAX_STEP, DEFAULT_STEPS_PER_REV, Simulator
+from .model.presets import BeamExperiment, RingExperiment
+from .model.studies import to_jsonable
+
+CONFIG_FIELDS = ('voltage', 'off_balance_mass', 'eccentricity', 'system_mass', 'stiffness')
+MOTOR_FIELDS = ('back_emf_constant', 'torque_constant', 'viscous_friction', 'resistance',
+                'rotor_inertia')
+
+
+class CliError(Exception):
+    pass
+
+
+# ------------------------------------------------------------------ helpers
+class Progress:
+    """Text progress bar on stderr: ``[#####-----]  50% 4800/9600 2.3 s``."""
+
+    def __init__(self, label: str, enabled: bool = True, width: int = 30):
+        self.label = label
+        self.enabled = enabled
+        self.width = width
+        self.t0 = time.perf_counter()
+        self._last = -1
+
+    def __call__(self, done: int, total: int):
+        if not self.enabled or total <= 0:
+            return
+        pct = int(100 * done / total)
+        if pct == self._last and done < total:
+            return
+        self._last = pct
+        k = int(self.width * done / total)
+        sys.stderr.write(f'\r{self.label} [{"#" * k}{"-" * (self.width - k)}] {pct:3d}% '
+                         f'{done}/{total} {time.perf_counter() - self.t0:.1f} s')
+        if done >= total:
+            sys.stderr.write('\n')
+        sys.stderr.flush()
+
+
+def parse_values(text: str, name: str) -> np.ndarray:
+    """'a,b,c' (list) or 'lo:hi:n' (n values, inclusive) or 'lo:hi:n:log' (geometric)."""
+    try:
+        if ':' in text:
+            parts = text.split(':')
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if n < 1:
+                raise ValueError
+            if len(parts) > 3 and parts[3] == 'log':
+                return np.geomspace(lo, hi, n)
+            return np.linspace(lo, hi, n)
+        vals = np.array([float(v) for v in text.split(',') if v.strip()])
+        if vals.size == 0:
+            raise ValueError
+        return vals
+    except (ValueError, IndexError):
+        raise ModelParameterError(name, text, "'a,b,c' or 'lo:hi:n' or 'lo:hi:n:log'") from None
+
+
+def motor_from_args(args) -> MotorParams:
+    ch = {f: getattr(args, f) for f in MOTOR_FIELDS if getattr(args, f, None) is not None}
+    return MotorParams(**ch)
+
+
+def config_from_args(args) -> Configuration:
+    """Configuration from --preset (+ --level) and explicit flags (flags win)."""
+    motor = motor_from_args(args)
+    base = {}
+    if args.preset:
+        p = presets.get(args.preset)
+        if isinstance(p, BeamExperiment):
+            K = args.stiffness if args.stiffness is not None else (
+                args.level if args.level is not None else 1500.0)
+            base = p.configuration(K).as_dict()
+        elif isinstance(p, RingExperiment):
+            nfl = args.level if args.level is not None else 0.5
+            base = p.configuration(nfl).as_dict()
+        else:
+            base = p.as_dict()
+        base.pop('motor', None)
+    for f in CONFIG_FIELDS:
+        v = getattr(args, f)
+        if v is not None:
+            base[f] = v
+    if args.damping is not None:
+        base['damping'] = args.damping
+    missing = [f for f in CONFIG_FIELDS if f not in base]
+    if missing:
+        raise CliError('missing ' + ', '.join('--' + m.replace('_', '-') for m in missing)
+                       + ' (or give --preset)')
+    if args.damping_ratio is not None:
+        base.pop('damping', None)
+        return Configuration.with_damping_ratio(args.damping_ratio, motor=motor, **base)
+    if 'damping' not in base:
+        raise CliError('missing --damping or --damping-ratio (or give --preset)')
+    return Configuration(motor=motor, **base)
+
+
+def config_json(c: Configuration) -> dict:
+    d = c.as_dict()
+    d['total_mass'] = c.total_mass
+    d['natural_frequency'] = c.natural_frequency()
+    d['damping_ratio'] = c.damping_ratio()
+    d['free_speed'] = c.free_speed()
+    d['free_speed_rpm'] = c.free_speed() * RPM_PER_RAD_S
+    return d
+
+
+def add_config_flags(p: argparse.ArgumentParser):
+    g = p.add_argument_group('configuration (SI units)')
+    g.add_argument('--preset', choices=presets.names(),
+                   help='start from a preset (beam*: --stiffness/--level is K [N/m]; '
+                        'ring*/optimum: --level is the NFL 0..1)')
+    g.add_argument('--level', type=float, help='preset level: beam stiffness [N/m] or ring NFL [0..1]')
+    g.add_argument('--voltage', type=float, help='motor voltage V [V]')
+    g.add_argument('--off-balance-mass', dest='off_balance_mass', type=float, help='m [kg]')
+    g.add_argument('--eccentricity', type=float, help='l [m]')
+    g.add_argument('--system-mass', dest='system_mass', type=float,
+                   help='M of Eq. 9 [kg]: everything that vibrates except the off-balance mass')
+    g.add_argument('--stiffness', type=float, help='K [N/m]')
+    d = g.add_mutually_exclusive_group()
+    d.add_argument('--damping', type=float, help='C [N s/m]')
+    d.add_argument('--damping-ratio', dest='damping_ratio', type=float,
+                   help='zeta; C = 2 zeta sqrt(K (M + m))')
+    add_motor_flags(p)
+
+
+def add_motor_flags(p: argparse.ArgumentParser):
+    g = p.add_argument_group('motor (defaults: Table 4 with R = 1.5/0.127 ohm, see README)')
+    g.add_argument('--back-emf-constant', dest='back_emf_constant', type=float, help='Kb [V s/rad]')
+    g.add_argument('--torque-constant', dest='torque_constant', type=float, help='Kt [N m/A]')
+    g.add_argument('--viscous-friction', dest='viscous_friction', type=float, help='nu [N m s/rad]')
+    g.add_argument('--resistance', type=float, help='R [ohm]')
+    g.add_argument('--rotor-inertia', dest='rotor_inertia', type=float, help='J [kg m^2]')
+
+
+def add_ode_flags(p: argparse.ArgumentParser):
+    g = p.add_argument_group('integrator')
+    g.add_argument('--steps-per-revolution', type=int, default=DEFAULT_STEPS_PER_REV,
+                   help=f'RK4 steps per revolution / vibration period (default {DEFAULT_STEPS_PER_REV})')
+    g.add_argument('--max-step', type=float, default=DEFAULT_MAX_STEP,
+                   help=f'largest RK4 step [s] (default {DEFAULT_MAX_STEP:g})')
+
+
+def ode_kw(args) -> dict:
+    return {'steps_per_revolution': args.steps_per_revolution, 'max_step': args.max_step}
+
+
+# ----------------------------------------------------------------- commands
+def cmd_steady(args) -> dict:
+    c = config_from_args(args)
+    ss = stationary_speeds(c)
+    roots = [{'speed': float(w), 'speed_rpm': float(w * RPM_PER_RAD_S), 'stable': bool(s),
+              'displacement_amplitude': float(a), 'acceleration_amplitude': float(acc),
+              'acceleration_amplitude_g': float(acc / G), 'load_torque': float(h)}
+             for w, s, a, acc, h in zip(ss.speeds, ss.stable, ss.displacement_amplitude,
+                                        ss.acceleration_amplitude, ss.load_torque)]
+    out = {'command': 'steady', 'configuration': config_json(c), 'roots': roots,
+           'n_roots': len(roots), 'n_stable': ss.n_stable}
+    if not args.no_spin_up:
+        su = spin_up(c, duration=args.duration, method='ode' if args.always_ode else 'auto',
+                     **ode_kw(args))
+        out['spin_up'] = {**su.as_dict(), 'speed_rpm': su.speed * RPM_PER_RAD_S,
+                          'duration': args.duration}
+    return out
+
+
+def cmd_simulate(args) -> dict:
+    c = config_from_args(args)
+    if not (args.duration > 0):
+        raise ModelParameterError('duration', args.duration, 'value > 0 s')
+    sim = Simulator(c, sample_rate=args.sample_rate, steps_per_revolution=args.steps_per_revolution,
+                    max_step=args.max_step)
+    ch = sim.run(args.duration)
+    n = len(ch)
+    if n < 2:
+        raise ModelParameterError('duration', args.duration, 'at least 2 samples')
+    window = args.window if args.window is not None else 0.1 * args.duration
+    k = max(1, int(round(window * args.sample_rate)))
+    k = min(k, n - 1)
+    settled = float((ch.angle[-1] - ch.angle[-1 - k]) / (ch.t[-1] - ch.t[-1 - k]))
+    # settling: last time the speed (mean over ~5 ms blocks) is outside +-2 % of settled
+    blk = max(1, int(round(5e-3 * args.sample_rate)))
+    nb = n // blk
+    settle = 0.0
+    if nb >= 2:
+        th = ch.angle[:nb * blk:blk]
+        tt = ch.t[:nb * blk:blk]
+        wb = np.diff(th) / np.diff(tt)
+        out_idx = np.where(np.abs(wb - settled) > 0.02 * abs(settled))[0]
+        settle = float(tt[out_idx[-1] + 1]) if out_idx.size else 0.0
+    tail = slice(n - k, n)
+    ss = stationary_speeds(c)
+    st = ss.stable_speeds
+    nearest = float(st[np.argmin(np.abs(st - settled))]) if st.size else None
+    out = {
+        'command': 'simulate', 'configuration': config_json(c), 'duration': args.duration,
+        'sample_rate': args.sample_rate, 'window': k / args.sample_rate,
+        'settled_speed': settled, 'settled_speed_rpm': settled * RPM_PER_RAD_S,
+        'settling_time': settle,
+        'displacement_amplitude': float(np.max(np.abs(ch.displacement[tail]))),
+        'acceleration_amplitude': float(np.max(np.abs(ch.acceleration[tail]))),
+        'acceleration_amplitude_g': float(np.max(np.abs(ch.acceleration[tail])) / G),
+        'speed_min': float(np.min(ch.angular_velocity[tail])),
+        'speed_max': float(np.max(ch.angular_velocity[tail])),
+        'mean_current': float(np.mean(ch.current[tail])),
+        'stationary_speeds': ss.speeds.tolist(), 'stationary_stable': ss.stable.tolist(),
+        'nearest_stable_speed': nearest, 'output': None,
+    }
+    if args.output:
+        cols = ['t', 'displacement', 'velocity', 'acceleration', 'angle', 'angular_velocity',
+                'current', 'torque', 'stiffness', 'damping', 'voltage']
+        data = {c_: getattr(ch, c_) for c_ in cols}
+        if args.output.endswith('.npz'):
+            np.savez_compressed(args.output, **data)
+        else:
+            np.savetxt(args.output, np.column_stack([data[c_] for c_ in cols]), delimiter=',',
+                       header=','.join(cols), comments='', fmt='%.9g')
+        out['output'] = args.output
+        out['output_columns'] = cols
+    return out
+
+
+def cmd_sweep(args) -> dict:
+    motor = motor_from_args(args)
+    prog = Progress(f'sweep {args.study}', enabled=not args.quiet)
+    kw = ode_kw(args)
+    study = args.study
+    if study == 'motor':
+        r = studies.motor_curves(motor, voltage=args.voltage if args.voltage is not None else 1.5)
+    elif study == 'beam':
+        exp = presets.beam_experiment(args.experiment, motor=motor)
+        K = parse_values(args.stiffness, 'stiffness') if args.stiffness else None
+        r = studies.beam_sweep(exp, K, duration=args.duration, method=args.method,
+                               store_trace=args.traces, **kw)
+    elif study == 'ring':
+        exp = presets.ring_experiment(args.experiment, motor=motor) if args.experiment in (1, 2) \
+            else presets.optimum(motor=motor)
+        nfl = parse_values(args.nfl, 'nfl') if args.nfl else None
+        r = studies.ring_sweep(exp, nfl, duration=args.duration, method=args.method, **kw)
+    elif study == 'sensitivity':
+        if not args.parameter:
+            raise CliError('sweep --study sensitivity needs --parameter')
+        vals = parse_values(args.values, 'values') if args.values else None
+        K = parse_values(args.stiffness, 'stiffness') if args.stiffness else None
+        base = presets.sensitivity_base(motor=motor)
+        r = studies.sensitivity(args.parameter, vals, K, base=base, duration=args.duration,
+                                method=args.method, progress=prog, **kw)
+    elif study == 'voltage-speed':
+        vals = parse_values(args.values, 'values') if args.values else None
+        K = parse_values(args.stiffness, 'stiffness') if args.stiffness else (500.0, 1500.0, 3000.0, 6000.0, 10000.0)
+        r = studies.voltage_speed(vals, K, base=presets.sensitivity_base(motor=motor),
+                                  duration=args.duration, method=args.method, **kw)
+    elif study == 'hysteresis':
+        from .model import hysteresis
+        if not (args.parameter and args.values):
+            raise CliError('sweep --study hysteresis needs --parameter and --values')
+        exp = presets.beam_experiment(args.experiment, motor=motor)
+        c = exp.configuration(args.level if args.level is not None else 1500.0)
+        r = hysteresis(c, args.parameter, parse_values(args.values, 'values')).as_dict()
+        r['configuration'] = config_json(c)
+    else:  # pragma: no cover (argparse choices)
+        raise CliError(study)
+    if not args.traces:
+        for k in ('speed_trace', 'trace_time', 'time_response'):
+            r.pop(k, None)
+    return {'command': 'sweep', 'study': study, 'result': r}
+
+
+def cmd_optimize(args) -> dict:
+    motor = motor_from_args(args)
+    prog = Progress('optimize', enabled=not args.quiet)
+    V = parse_values(args.voltages, 'voltages') if args.voltages else None
+    m = parse_values(args.masses, 'masses') if args.masses else None
+    l = parse_values(args.eccentricities, 'eccentricities') if args.eccentricities else None
+    nfl = np.linspace(0.0, 1.0, args.nfl_levels)
+    r = studies.optimize(V, m, l, nfl=nfl, motor=motor, duration=args.duration,
+                         method=args.method, min_correlation=args.min_correlation, fit=args.fit,
+                         g_force=args.g_force, progress=prog, chunk=args.chunk, **ode_kw(args))
+    out = {'command': 'optimize', **r.as_dict(curves=args.curves)}
+    # the thesis's Table 8 design evaluated the same way, for comparison
+    opt = presets.optimum(motor=motor)
+    t8 = studies.optimize([opt.voltage], [opt.off_balance_mass], [opt.eccentricity], nfl=nfl,
+                          motor=motor, duration=args.duration, method=args.method,
+                          min_correlation=args.min_correlation, fit=args.fit,
+                          g_force=args.g_force, **ode_kw(args))
+    out['table8'] = t8.design(0)
+    return out
+
+
+def cmd_presets(args) -> dict:
+    out = {}
+    for name in presets.names():
+        p = presets.get(name)
+        if isinstance(p, Configuration):
+            out[name] = {'kind': 'configuration', **config_json(p)}
+        else:
+            d = {k: getattr(p, k) for k in ('voltage', 'off_balance_mass', 'eccentricity',
+                                              'setting', 'duration')}
+            d['kind'] = 'beam' if isinstance(p, BeamExperiment) else 'ring'
+            if isinstance(p, BeamExperiment):
+                d['stiffness_levels'] = list(p.stiffness_levels)
+            else:
+                d['system_mass'] = p.system_mass
+            out[name] = d
+    return {'command': 'presets', 'presets': out}
+
+
+# -------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='model', description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument('--indent', type=int, default=None, help='indent the JSON output')
+    sub = ap.add_subparsers(dest='cmd', required=True)
+
+    p = sub.add_parser('steady', parents=[common], help='stationary speeds (energy balance) and spin-up speed')
+    add_config_flags(p)
+    add_ode_flags(p)
+    p.add_argument('--duration', type=float, default=2.0, help='spin-up duration [s] (default 2)')
+    p.add_argument('--no-spin-up', action='store_true', help='skip the spin-up branch check')
+    p.add_argument('--always-ode', action='store_true',
+                   help='integrate the spin-up even when there is a single stable speed')
+    p.set_defaults(func=cmd_steady)
+
+    p = sub.add_parser('simulate', parents=[common], help='integrate Eq. 9 from rest')
+    add_config_flags(p)
+    add_ode_flags(p)
+    p.add_argument('--duration', type=float, default=2.0, help='[s] (default 2)')
+    p.add_argument('--sample-rate', type=float, default=10_000.0, help='output rate [Hz] (default 10000)')
+    p.add_argument('--window', type=float, default=None,
+                   help='averaging window for the settled speed [s] (default 10 %% of duration)')
+    p.add_argument('--output', help='write the time series (.csv or .npz)')
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser('sweep', parents=[common], help='thesis analyses: motor, beam, ring, sensitivity, '
+                                     'voltage-speed, hysteresis')
+    p.add_argument('--study', required=True,
+                   choices=['motor', 'beam', 'ring', 'sensitivity', 'voltage-speed', 'hysteresis'])
+    p.add_argument('--experiment', type=int, default=1,
+                   help='beam 1..3 / ring 1..2 (ring 0 = Table 8 optimum) (default 1)')
+    p.add_argument('--parameter', help='sensitivity/hysteresis parameter (voltage, '
+                                       'off_balance_mass, eccentricity, system_mass, damping, stiffness)')
+    p.add_argument('--values', help="parameter values: 'a,b,c' or 'lo:hi:n[:log]'")
+    p.add_argument('--stiffness', help="stiffness values [N/m]: 'a,b,c' or 'lo:hi:n[:log]'")
+    p.add_argument('--nfl', help="ring NFL values 0..1: 'a,b,c' or 'lo:hi:n'")
+    p.add_argument('--level', type=float, help='hysteresis: beam stiffness of the base configuration')
+    p.add_argument('--voltage', type=float, help='motor study voltage [V] (default 1.5)')
+    p.add_argument('--method', choices=['ode', 'hybrid', 'energy'], default='ode')
+    p.add_argument('--duration', type=float, default=2.0, help='spin-up duration [s]')
+    p.add_argument('--traces', action='store_true', help='include speed-vs-time traces')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    add_motor_flags(p)
+    add_ode_flags(p)
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser('optimize', parents=[common], help='Table 7 design optimization (Eq. 21)')
+    p.add_argument('--voltages', help="default 0.5:2.0:8")
+    p.add_argument('--masses', help="off-balance masses [kg], default 0.00025:0.002:5")
+    p.add_argument('--eccentricities', help="[m], default 0.001:0.003:6")
+    p.add_argument('--nfl-levels', type=int, default=40, help='NFL levels 0..1 (default 40)')
+    p.add_argument('--method', choices=['ode', 'hybrid', 'energy'], default='ode')
+    p.add_argument('--duration', type=float, default=2.0, help='spin-up duration [s]')
+    p.add_argument('--min-correlation', type=float, default=0.96, help='linearity filter (default 0.96)')
+    p.add_argument('--fit', choices=['post_minimum', 'full'], default='post_minimum')
+    p.add_argument('--g-force', dest='g_force', choices=['mean', 'max'], default='mean')
+    p.add_argument('--curves', action='store_true', help='include speed/acceleration curves')
+    p.add_argument('--chunk', type=int, default=960, help='ODE batch size (progress granularity)')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    add_motor_flags(p)
+    add_ode_flags(p)
+    p.set_defaults(func=cmd_optimize)
+
+    p = sub.add_parser('presets', parents=[common], help='list the presets')
+    p.set_defaults(func=cmd_presets)
+    return ap
+
+
+def _fail(payload: dict) -> int:
+    sys.stderr.write(json.dumps(payload) + '\n')
+    return 2
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        out = args.func(args)
+    except ModelParameterError as e:
+        return _fail({'error': str(e), 'field': e.field, 'value': to_jsonable(e.value),
+                      'allowed': e.allowed})
+    except CliError as e:
+        return _fail({'error': str(e), 'field': None, 'value': None, 'allowed': None})
+    except OSError as e:
+        return _fail({'error': str(e), 'field': 'output', 'value': None, 'allowed': 'a writable path'})
+    try:
+        json.dump(to_jsonable(out), sys.stdout, indent=args.indent, allow_nan=False)
+        sys.stdout.write('\n')
+        sys.stdout.flush()
+    except BrokenPipeError:  # e.g. piped into head
+        return 0
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
