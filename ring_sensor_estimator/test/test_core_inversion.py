@@ -17,9 +17,11 @@ _TABLES = {}
 def ring_table(name):
     if name not in _TABLES:
         ex = presets.get(name)
+        # energy balance only (ode_points=0): the round trip compares with the model's
+        # own energy-balance solver; the ODE correction is tested separately
         _TABLES[name] = build_table(TableSpec(kind='ring', voltage=ex.voltage,
                                               off_balance_mass=ex.off_balance_mass,
-                                              eccentricity=ex.eccentricity))
+                                              eccentricity=ex.eccentricity, ode_points=0))
     return _TABLES[name]
 
 
@@ -28,7 +30,7 @@ def beam_table():
         ex = presets.beam_experiment(1)
         _TABLES['beam1'] = build_table(TableSpec(kind='beam', voltage=ex.voltage,
                                                  off_balance_mass=ex.off_balance_mass,
-                                                 eccentricity=ex.eccentricity))
+                                                 eccentricity=ex.eccentricity, ode_points=0))
     return _TABLES['beam1']
 
 
@@ -80,9 +82,17 @@ def test_variance_is_the_local_slope_propagation():
     cfg = ex.configuration(0.6)
     (w, a), = truth(cfg)
     sd_w = 0.5
+    c = table.curves[0]
+    # the table's model tolerance adds in quadrature to the measurement's variance
+    tol = np.interp(cfg.stiffness, c.stiffness, c.speed_tolerance) * w
+    sd_tot = np.sqrt(sd_w ** 2 + tol ** 2)
     r0 = invert(table, w, sd_w ** 2, a, 0.01)
-    r1 = invert(table, w + sd_w, sd_w ** 2, a, 0.01)
+    r1 = invert(table, w + sd_tot, sd_w ** 2, a, 0.01)
     assert np.sqrt(r0.stiffness_variance) == pytest.approx(abs(r1.stiffness - r0.stiffness), rel=0.05)
+    # a more precise measurement gives a proportionally smaller variance (model part fixed)
+    r2 = invert(table, w, 0.0, a, 0.01)
+    assert np.sqrt(r2.stiffness_variance) == pytest.approx(
+        np.sqrt(r0.stiffness_variance) * tol / sd_tot, rel=0.05)
     # and the damping variance follows (dC/dK)^2 var_K
     dcdk = (RingParams().skin_damping(1.0) - RingParams().skin_damping(0.0)) / (
         RingParams().stiffness(1.0) - RingParams().stiffness(0.0))
@@ -178,7 +188,7 @@ def test_table_builder_never_blocks_and_flags_stale():
         return build_table(spec)
 
     tb = TableBuilder(builder=slow_builder)
-    spec = TableSpec(kind='ring', n_points=201)
+    spec = TableSpec(kind='ring', n_points=201, ode_points=0)
     tb.request(spec)                                  # returns although the build is blocked
     assert started.wait(5.0)
     assert tb.stale and tb.flags() == FLAG_TABLE_STALE and tb.table is None
@@ -188,7 +198,7 @@ def test_table_builder_never_blocks_and_flags_stale():
     old = tb.table
     gate.clear()
     started.clear()
-    spec2 = TableSpec(kind='ring', voltage=1.0, n_points=201)
+    spec2 = TableSpec(kind='ring', voltage=1.0, n_points=201, ode_points=0)
     tb.request(spec2)
     assert started.wait(5.0)
     assert tb.stale and tb.table is old               # old table stays usable meanwhile
@@ -213,3 +223,38 @@ def test_bad_spec_rejected():
         TableSpec(kind='finger').validate()
     with pytest.raises(ValueError, match='n_points'):
         TableSpec(n_points=3).validate()
+
+
+def test_ode_refined_table_matches_the_simulator_within_its_tolerance():
+    """The refined table's speed at stiffnesses between its ODE points agrees with a
+    spin-up from rest of the model's Eq. 9 integrator within the table's own stated
+    relative tolerance (which the inversion puts into the variance)."""
+    from ring_sensor_sim.model import Simulator
+    ex = presets.ring_experiment(2)
+    spec = TableSpec(kind='ring', voltage=ex.voltage, off_balance_mass=ex.off_balance_mass,
+                     eccentricity=ex.eccentricity, ode_points=41)
+    table = build_table(spec)
+    assert table.refined
+    c = table.curves[0]
+    eb = ring_table('ring2').curves[0]
+    improved = 0
+    for nfl in (0.03, 0.05, 0.12, 0.37, 0.81):
+        cfg = ex.configuration(nfl)
+        sim = Simulator(cfg, sample_rate=5000.0)
+        sim.advance(10000)
+        o = sim.advance(4000)                          # 0.8 s = two beat periods
+        w_ode = (o.angle[-1] - o.angle[0]) / (o.t[-1] - o.t[0])
+        w_tab = np.interp(cfg.stiffness, c.stiffness, c.speed)
+        tol = np.interp(cfg.stiffness, c.stiffness, c.speed_tolerance)
+        assert abs(w_tab / w_ode - 1) <= 3 * tol, nfl
+        w_eb = np.interp(cfg.stiffness, eb.stiffness, eb.speed)
+        improved += abs(w_tab - w_ode) < abs(w_eb - w_ode)
+    assert improved >= 4
+
+
+def test_two_stage_builder_serves_energy_balance_first_then_refined():
+    tb = TableBuilder()
+    tb.request(TableSpec(kind='ring', ode_points=21))
+    assert tb.wait(60.0)                 # the energy-balance table, quickly
+    assert tb.wait(120.0, refined=True) and tb.refined and not tb.stale
+    tb.close()

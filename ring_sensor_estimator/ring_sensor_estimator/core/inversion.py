@@ -75,6 +75,7 @@ class TableSpec:
     stiffness_range: Optional[tuple] = None  # [N/m] (lo, hi); None = the body's range
     n_points: int = 2001
     load: Optional[Callable] = None          # custom: K -> dict(system_mass=, damping=)
+    ode_points: int = 81                     # ODE-corrected points per curve (0 = none)
 
     def validate(self):
         if self.kind not in ('ring', 'beam', 'custom'):
@@ -103,6 +104,9 @@ class Curve:
     damping: np.ndarray
     piece: np.ndarray              # monotone-piece id per grid cell (len - 1)
     extrema: list                  # [(cell index, speed)] between pieces
+    system_mass: np.ndarray = None
+    ode_speed_ratio: np.ndarray = None   # ODE / energy-balance speed at the refined points
+    speed_tolerance: np.ndarray = None   # relative model uncertainty of the speed per point
 
 
 @dataclass
@@ -117,6 +121,7 @@ class InversionTable:
     system_mass: np.ndarray        # (n,) [kg]
     curves: list
     build_time: float = 0.0        # [s]
+    refined: bool = False          # ODE-corrected (refine_table)
 
     @property
     def stiffness_range(self):
@@ -124,8 +129,8 @@ class InversionTable:
 
     @property
     def speed_range(self):
-        s = self.speeds[self.stable]
-        return float(np.min(s)), float(np.max(s))
+        return (float(min(np.min(c.speed) for c in self.curves)),
+                float(max(np.max(c.speed) for c in self.curves)))
 
     def grid_spacing(self, K):
         """Local grid spacing at K [N/m] (for tolerances)."""
@@ -167,7 +172,28 @@ def _load_arrays(spec):
     return K, arr
 
 
-def _curves(K, speeds, stable, amp, wn, damping, rel_jump=0.05):
+#: relative speed uncertainty of a plain energy-balance table (it differs from the ODE's
+#: settled mean speed by up to ~1 % near resonance on the soft side, see refine_table)
+UNREFINED_SPEED_TOLERANCE = 5e-3
+#: residual relative speed uncertainty at the ODE-refined points (settling, averaging)
+REFINED_SPEED_TOLERANCE = 1e-4
+
+
+def _pieces(w):
+    """Monotone-piece id per cell of a speed curve and the extrema between pieces."""
+    sign = np.sign(np.diff(w))
+    # fill zero slopes with the previous sign so plateaus do not split pieces
+    for k in range(1, sign.size):
+        if sign[k] == 0:
+            sign[k] = sign[k - 1]
+    if not sign.size:
+        return np.zeros(0, int), []
+    piece = np.concatenate([[0], np.cumsum(sign[1:] != sign[:-1])])
+    extrema = [(int(k), float(w[k])) for k in range(1, sign.size) if sign[k] != sign[k - 1]]
+    return piece, extrema
+
+
+def _curves(K, speeds, stable, amp, wn, damping, mass, rel_jump=0.05):
     """Link stable roots of neighbouring grid points into continuous curves."""
     n, r = speeds.shape
     open_curves = {}      # root slot at i -> list of (i, j)
@@ -203,23 +229,18 @@ def _curves(K, speeds, stable, amp, wn, damping, rel_jump=0.05):
         ii = np.array([p[0] for p in path])
         jj = np.array([p[1] for p in path])
         w = speeds[ii, jj]
-        dw = np.diff(w)
-        sign = np.sign(dw)
-        # fill zero slopes with the previous sign so plateaus do not split pieces
-        for k in range(1, sign.size):
-            if sign[k] == 0:
-                sign[k] = sign[k - 1]
-        piece = np.concatenate([[0], np.cumsum(sign[1:] != sign[:-1])]) if sign.size else np.zeros(0, int)
-        extrema = [(int(k), float(w[k])) for k in range(1, sign.size) if sign[k] != sign[k - 1]]
+        piece, extrema = _pieces(w)
         curves.append(Curve(stiffness=K[ii], speed=w, amplitude=amp[ii, jj],
                             natural_frequency=wn[ii], damping=damping[ii], piece=piece,
-                            extrema=extrema))
+                            extrema=extrema, system_mass=mass[ii],
+                            speed_tolerance=np.full(ii.size, UNREFINED_SPEED_TOLERANCE)))
     return curves
 
 
-def build_table(spec):
-    """Compute the inversion table for ``spec`` (a few ms to tens of ms; first call also
-    compiles the model's kernels)."""
+def build_table(spec, refine=True):
+    """Compute the inversion table for ``spec``: energy balance (a few ms to tens of ms;
+    the first call also compiles the model's kernels), then, if ``spec.ode_points`` and
+    ``refine``, the ODE correction of :func:`refine_table`."""
     spec.validate()
     t0 = time.perf_counter()
     K, arr = _load_arrays(spec)
@@ -230,21 +251,110 @@ def build_table(spec):
     M = np.asarray(arr['system_mass'], float)
     wn = np.sqrt(K / (M + spec.off_balance_mass))
     C = np.asarray(arr['damping'], float)
-    curves = _curves(K, speeds, stable, amp, wn, C)
-    return InversionTable(spec=spec, stiffness=K, speeds=speeds, stable=stable, amplitude=amp,
-                          natural_frequency=wn, damping=C, system_mass=M, curves=curves,
-                          build_time=time.perf_counter() - t0)
+    curves = _curves(K, speeds, stable, amp, wn, C, M)
+    table = InversionTable(spec=spec, stiffness=K, speeds=speeds, stable=stable, amplitude=amp,
+                           natural_frequency=wn, damping=C, system_mass=M, curves=curves,
+                           build_time=time.perf_counter() - t0)
+    if spec.ode_points and refine:
+        table = refine_table(table)
+    return table
+
+
+def refine_table(table, n_points=None):
+    """Correct the energy-balance curves with the model's own Eq. 9 integrator.
+
+    The energy balance (averaging) is an approximation of Eq. 9: its speeds differ from
+    the ODE's settled mean speed by 0.01 % to ~1 % (largest on the soft, supercritical
+    side of the ring near resonance). At ``n_points`` cells per curve the ODE
+    (``ring_sensor_sim.model.Simulator``) is started at the stationary speed, settled
+    for several vibration time constants and its mean speed (angle advance / time) and
+    fundamental acceleration amplitude measured; the ratios ODE / energy balance are
+    interpolated along the curve and applied. Points where the ODE leaves the branch
+    (near a fold) are skipped. Costs ~0.5-3 s per table (background thread).
+    """
+    spec = table.spec
+    n_points = n_points or spec.ode_points
+    t0 = time.perf_counter()
+    new_curves = []
+    for c in table.curves:
+        idx = np.unique(np.round(np.linspace(0, len(c.speed) - 1, n_points)).astype(int))
+        ks, rw, ra, sp = [], [], [], []
+        for i in idx:
+            r = _ode_point(spec, c.stiffness[i], c.damping[i], c.system_mass[i], c.speed[i])
+            if r is None:
+                continue
+            ks.append(c.stiffness[i])
+            rw.append(r[0] / c.speed[i])
+            ra.append(r[1] / c.amplitude[i] if c.amplitude[i] > 0 else 1.0)
+            sp.append(r[2])
+        if len(ks) >= 2:
+            corr_w = np.interp(c.stiffness, ks, rw)
+            corr_a = np.interp(c.stiffness, ks, ra)
+            # uncertainty of the linear interpolation of the correction: half the local
+            # second difference of the ratios (conservative for h^2/8 |r''|)
+            d2 = np.zeros(len(ks))
+            if len(ks) >= 3:
+                d2[1:-1] = np.abs(np.diff(rw, 2))
+                d2[0], d2[-1] = d2[1], d2[-2]
+            tol = np.interp(c.stiffness, ks, 0.5 * d2 + np.array(sp) + REFINED_SPEED_TOLERANCE)
+        else:
+            corr_w = corr_a = np.ones_like(c.speed)
+            tol = np.full(len(c.speed), UNREFINED_SPEED_TOLERANCE)
+        w = c.speed * corr_w
+        piece, extrema = _pieces(w)
+        new_curves.append(dataclasses.replace(c, speed=w, amplitude=c.amplitude * corr_a,
+                                              piece=piece, extrema=extrema,
+                                              ode_speed_ratio=np.array(rw), speed_tolerance=tol))
+    return dataclasses.replace(table, curves=new_curves, refined=True,
+                               build_time=table.build_time + time.perf_counter() - t0)
+
+
+def _ode_point(spec, K, C, M, w0, block=0.2, max_time=3.0, rel_tol=2e-4):
+    """(mean speed, fundamental acceleration amplitude, relative spread) of Eq. 9 settled
+    from the stationary speed w0, or None if it leaves the branch.
+
+    Integrates in blocks of ``block`` s until the mean speed of the last two blocks
+    differs from that of the two before by less than ``rel_tol`` (or ``max_time``); the
+    speed can beat slowly near resonance, so two blocks are averaged and their spread is
+    returned as an uncertainty."""
+    from ring_sensor_sim.model import Configuration, Simulator
+    from .spectral import SpectralConfig, estimate_tone
+    cfg = Configuration(voltage=spec.voltage, off_balance_mass=spec.off_balance_mass,
+                        eccentricity=spec.eccentricity, system_mass=float(M),
+                        stiffness=float(K), damping=float(C), motor=spec.motor)
+    fs = max(2000.0, 20.0 * w0 / (2 * np.pi))
+    nb = int(max(block, 10 * 2 * np.pi / w0) * fs)
+    sim = Simulator(cfg, sample_rate=fs, state=(0.0, 0.0, 0.0, float(w0)))
+    ws, last = [], None
+    while True:
+        o = sim.advance(nb)
+        ws.append((o.angle[-1] - o.angle[0]) / (o.t[-1] - o.t[0]))
+        last = o
+        if len(ws) >= 4:
+            a, b = 0.5 * (ws[-1] + ws[-2]), 0.5 * (ws[-3] + ws[-4])
+            if abs(a - b) <= rel_tol * abs(a) or sim.time >= max_time:
+                break
+    w = 0.5 * (ws[-1] + ws[-2])
+    if not np.isfinite(w) or abs(w / w0 - 1.0) > 0.05:
+        return None
+    spread = (abs(a - b) + 0.5 * abs(ws[-1] - ws[-2])) / abs(w)
+    tone = estimate_tone(last.acceleration, fs, SpectralConfig(w_min=0.5 * w, w_max=1.5 * w))
+    if not tone.ok:
+        return None
+    return float(w), float(tone.amplitude), float(spread)
 
 
 @dataclass(frozen=True)
 class InversionConfig:
     amplitude_tolerance: float = 0.2       # relative model uncertainty of the amplitude
-    speed_tolerance: float = 0.0           # relative model uncertainty of the speed
+    speed_tolerance: float = 0.0           # extra relative model uncertainty of the speed,
+    #                                        added to the table's own (Curve.speed_tolerance)
     max_stiffness_rate: float = 30000.0    # [N/m/s] fastest plausible stiffness change
     switch_penalty: float = 25.0           # score added for a jump across a dip
     dip_tolerance: float = 0.01            # relative: |w - w_extremum| allowing a side change
     ambiguity_threshold: float = 4.0       # score difference below which it is ambiguous
     out_of_range_sigma: float = 3.0        # speed beyond a curve end by more -> out of range
+    max_amplitude_score: float = 16.0      # amplitude misfit (chi^2) above -> out of range
 
 
 @dataclass
@@ -307,10 +417,11 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
         out.flags |= FLAG_NO_SIGNAL
         return out
     var_w = float(frequency_variance) if np.isfinite(frequency_variance) else 0.0
-    var_w_tot = var_w + (cfg.speed_tolerance * w) ** 2
-    sd_w = np.sqrt(var_w_tot)
-    cands = []   # (score_without_prior, K, var_K, curve, piece, cell, t, kind)
+    cands = []
     for ci, c in enumerate(table.curves):
+        tol_c = float(np.max(c.speed_tolerance)) if c.speed_tolerance is not None else 0.0
+        var_w_tot = var_w + ((cfg.speed_tolerance + tol_c) * w) ** 2
+        sd_w = np.sqrt(var_w_tot)
         for i, t in _crossings(c, w):
             K = _interp(c.stiffness, i, t)
             slope = (c.speed[i + 1] - c.speed[i]) / (c.stiffness[i + 1] - c.stiffness[i])
@@ -323,7 +434,9 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
                 curv = abs(np.polyfit(seg_k - seg_k[0], seg_w, 2)[0] * 2.0)
             slope_abs = max(abs(slope), 1e-300)
             var_grid = ((dk * dk / 8.0) * curv / slope_abs) ** 2
-            var_K = var_w_tot / slope_abs ** 2 + var_grid
+            tol_i = _interp(c.speed_tolerance, i, t) if c.speed_tolerance is not None else 0.0
+            var_w_loc = var_w + ((cfg.speed_tolerance + tol_i) * w) ** 2
+            var_K = var_w_loc / slope_abs ** 2 + var_grid
             cands.append(dict(K=K, var=var_K, curve=ci, piece=int(c.piece[i]), cell=i, t=t,
                               kind='crossing'))
         # just beyond a speed extremum: no crossing, but compatible within n sigma
@@ -337,6 +450,17 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
                 var_K = (2.0 * max(sd_w, abs(w - wext)) / max(curv, 1e-300))
                 cands.append(dict(K=K, var=var_K, curve=ci, piece=int(c.piece[min(k, len(c.piece) - 1)]),
                                   cell=k, t=0.0, kind='extremum'))
+        # just beyond a curve end (the body's range limit, e.g. NFL 1): compatible within
+        # n sigma of the speed (incl. the model tolerance) -> the end itself
+        for end in (0, len(c.speed) - 1):
+            cell = min(end, len(c.speed) - 2)
+            if abs(w - c.speed[end]) <= cfg.out_of_range_sigma * sd_w and not any(
+                    cd['curve'] == ci and abs(cd['cell'] - cell) <= 2 for cd in cands):
+                slope = (c.speed[cell + 1] - c.speed[cell]) / (c.stiffness[cell + 1] - c.stiffness[cell])
+                cands.append(dict(K=float(c.stiffness[end]),
+                                  var=var_w_tot / max(abs(slope), 1e-300) ** 2, curve=ci,
+                                  piece=int(c.piece[cell]), cell=cell, t=1.0 if end else 0.0,
+                                  kind='end'))
     if not cands:
         # outside every curve: nearest curve end in speed
         best = None
@@ -352,7 +476,8 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
         c = table.curves[ci]
         cell = min(end, len(c.speed) - 2)
         cands.append(dict(K=float(c.stiffness[end]), var=float(np.inf), curve=ci,
-                          piece=int(c.piece[cell]), cell=cell, t=1.0 if end else 0.0, kind='end'))
+                          piece=int(c.piece[cell]), cell=cell, t=1.0 if end else 0.0,
+                          kind='outside'))
 
     have_amp = np.isfinite(amplitude) and amplitude > 0
     var_a = float(amplitude_variance) if np.isfinite(amplitude_variance) else 0.0
@@ -367,6 +492,7 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
         score = 0.0
         if have_amp:
             score += (amplitude - a_pred) ** 2 / (var_a + (cfg.amplitude_tolerance * a_pred) ** 2)
+        cd['amp_score'] = score
         if dt is not None:
             sp = np.sqrt(max(prior.variance, 0.0)) + cfg.max_stiffness_rate * dt
             score += (cd['K'] - prior.stiffness) ** 2 / max(sp * sp, 1e-12)
@@ -375,7 +501,9 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
                 near_dip = False
                 for k, wext in c.extrema:
                     if lo_p < int(c.piece[min(k, len(c.piece) - 1)]) <= hi_p:
-                        tol = cfg.dip_tolerance * wext + 3.0 * sd_w
+                        tol_c = float(np.max(c.speed_tolerance)) if c.speed_tolerance is not None else 0.0
+                        sd_c = np.sqrt(var_w + ((cfg.speed_tolerance + tol_c) * w) ** 2)
+                        tol = cfg.dip_tolerance * wext + 3.0 * sd_c
                         if abs(w - wext) <= tol or (np.isfinite(prior.speed)
                                                     and abs(prior.speed - wext) <= tol):
                             near_dip = True
@@ -398,6 +526,10 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
     out.predicted_amplitude = b['a_pred']
     if b['kind'] == 'extremum':
         out.flags |= FLAG_AMBIGUOUS
+    if b['amp_score'] > cfg.max_amplitude_score:
+        # the amplitude contradicts the best candidate: the measurement does not fit the
+        # model table for this configuration (wrong configuration, or a different body)
+        out.flags |= FLAG_OUT_OF_RANGE
     for cd in cands[1:]:
         if cd['score'] - b['score'] < cfg.ambiguity_threshold:
             sep = abs(cd['K'] - b['K'])
@@ -429,6 +561,7 @@ class TableBuilder:
         self._thread = None
         self._closed = False
         self.error = None
+        self.refine_error = None
         self.builds = 0
 
     @property
@@ -472,8 +605,9 @@ class TableBuilder:
                     self._lock.notify_all()
                     return
                 self._building = spec
+            two_stage = self._builder is build_table and spec.ode_points
             try:
-                table = self._builder(spec)
+                table = build_table(spec, refine=False) if two_stage else self._builder(spec)
             except Exception as exc:           # reported through .error, never raised in a callback
                 with self._lock:
                     self.error = exc
@@ -482,23 +616,51 @@ class TableBuilder:
                     if self._wanted == spec:
                         return
                     continue
-            with self._lock:
-                self._table = table
-                self._building = None
-                self.builds += 1
-                self._lock.notify_all()
-            if self._on_ready is not None:
+            self._publish(table)
+            if two_stage:
+                # energy-balance table in use; now the ODE correction (slower)
+                with self._lock:
+                    if self._closed or self._wanted != spec:
+                        continue
                 try:
-                    self._on_ready(table)
-                except Exception:               # a listener's bug must not kill the builder
-                    pass
+                    refined = refine_table(table)
+                except Exception as exc:
+                    with self._lock:
+                        self.refine_error = exc
+                    continue
+                with self._lock:
+                    current = self._wanted == spec
+                if current:
+                    self._publish(refined)
 
-    def wait(self, timeout=None):
-        """Block until the requested table is ready (or a build failed); True if ready."""
+    def _publish(self, table):
+        with self._lock:
+            self._table = table
+            self._building = None
+            self.builds += 1
+            self._lock.notify_all()
+        if self._on_ready is not None:
+            try:
+                self._on_ready(table)
+            except Exception:                   # a listener's bug must not kill the builder
+                pass
+
+    @property
+    def refined(self):
+        """True when the current table is the ODE-corrected one for the requested spec."""
+        with self._lock:
+            return (self._table is not None and self._table.spec == self._wanted
+                    and self._table.refined)
+
+    def wait(self, timeout=None, refined=False):
+        """Block until the requested table is ready (with ``refined``: its ODE-corrected
+        version, if the spec asks for one) or a build failed; True if ready."""
         deadline = None if timeout is None else time.monotonic() + timeout
         with self._lock:
             while True:
-                if self._table is not None and self._table.spec == self._wanted:
+                if self._table is not None and self._table.spec == self._wanted and (
+                        not refined or self._table.refined or not self._wanted.ode_points
+                        or self.refine_error is not None):
                     return True
                 if self.error is not None and self._building is None:
                     return False

@@ -1,0 +1,236 @@
+"""The whole estimator as one ROS-free object: chunks in, estimates out.
+
+``StiffnessEstimator.push(chunk)`` feeds :class:`~.window.SlidingWindow`; every complete
+window goes through :func:`~.spectral.estimate_tone` (search range from the motor's free
+speed at the configured voltage), :func:`~.inversion.invert` (table from a background
+:class:`~.inversion.TableBuilder`, continuity with the previous clean estimate) and the
+grip mapping / calibration, and becomes an :class:`Estimate` whose fields are those of
+``ring_sensor_msgs/StiffnessEstimate``. The node only converts messages and parameters.
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from ring_sensor_sim.model import BeamParams, MotorParams, RingParams
+
+from .flags import (BRANCH_UNKNOWN, FLAG_AMBIGUOUS, FLAG_CALIBRATED, FLAG_GAP, FLAG_NO_SIGNAL,
+                    FLAG_OUT_OF_RANGE, FLAG_SATURATED, FLAG_TABLE_STALE, is_valid)
+from .grip import Calibration, GripMapping
+from .inversion import InversionConfig, Prior, TableBuilder, TableSpec, invert
+from .spectral import SpectralConfig, estimate_tone
+from .window import Chunk, SlidingWindow
+
+__all__ = ['EstimatorSettings', 'Estimate', 'StiffnessEstimator', 'PUBLISHED_FLAGS']
+
+PUBLISHED_FLAGS = 0x7F   # the message's bits; internal FIT_FLAG_* bits are not published
+
+NAN = float('nan')
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """Configuration of the estimator (SI units)."""
+
+    model: str = 'ring'                      # 'ring' | 'beam'
+    voltage: float = 0.75                    # [V]
+    off_balance_mass: float = 1.01e-3        # [kg]
+    eccentricity: float = 2.11e-3            # [m]
+    system_mass: Optional[float] = None      # [kg] None: the body's own (ring: RingParams)
+    motor: MotorParams = field(default_factory=MotorParams)
+    ring: RingParams = field(default_factory=RingParams)
+    beam: BeamParams = field(default_factory=BeamParams)
+    full_scale_force: float = 8.0            # [N] grip force at NFL 1
+    window_duration: float = 0.2             # [s]
+    output_rate: float = 20.0                # [Hz]
+    table_points: int = 2001
+    min_speed_fraction: float = 0.05         # search from this fraction of the free speed
+    max_speed_fraction: float = 1.1          # ... up to this (free speed + model margin)
+    sensor_range: float = 0.0                # [m/s^2] override of the chunks' range (0: use chunk)
+    stamp_tolerance: float = 0.02            # [s]
+    prior_timeout: float = 1.0               # [s] continuity prior older than this is dropped
+    max_windows_per_chunk: int = 10
+    inversion: InversionConfig = field(default_factory=InversionConfig)
+
+    def validate(self):
+        def pos(name, v, hi=None):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0 and (hi is None or v <= hi)):
+                rng = f'0 < value <= {hi}' if hi is not None else 'value > 0'
+                raise ValueError(f'{name}: {v!r} not allowed ({rng})')
+        if self.model not in ('ring', 'beam'):
+            raise ValueError(f"model: {self.model!r} not allowed ('ring' or 'beam')")
+        pos('voltage', self.voltage, 24.0)
+        pos('off_balance_mass', self.off_balance_mass, 1.0)
+        pos('eccentricity', self.eccentricity, 0.1)
+        if self.system_mass is not None:
+            pos('system_mass', self.system_mass, 100.0)
+        pos('full_scale_force', self.full_scale_force, 1e4)
+        pos('window_duration', self.window_duration, 10.0)
+        pos('output_rate', self.output_rate, 1000.0)
+        if self.window_duration * self.output_rate < 1.0 - 1e-9:
+            pass   # windows need not overlap; allowed
+        return self
+
+    def table_spec(self):
+        return TableSpec(kind=self.model, voltage=self.voltage,
+                         off_balance_mass=self.off_balance_mass, eccentricity=self.eccentricity,
+                         system_mass=self.system_mass if self.model == 'ring' else None,
+                         motor=self.motor, ring=self.ring, beam=self.beam,
+                         n_points=int(self.table_points))
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes).validate()
+
+
+@dataclass
+class Estimate:
+    """One published estimate (fields of ring_sensor_msgs/StiffnessEstimate)."""
+
+    stamp: float                      # [s] time of the last sample of the window
+    sequence: int
+    window_duration: float
+    motor_frequency: float = NAN
+    motor_frequency_variance: float = NAN
+    vibration_amplitude: float = NAN
+    vibration_amplitude_variance: float = NAN
+    stiffness: float = NAN
+    stiffness_variance: float = NAN
+    muscle_stiffness: float = NAN
+    muscle_stiffness_variance: float = NAN
+    damping: float = NAN
+    damping_variance: float = NAN
+    normalized_force_level: float = NAN
+    normalized_force_level_variance: float = NAN
+    grip_force: float = NAN
+    grip_force_variance: float = NAN
+    branch: int = BRANCH_UNKNOWN
+    valid: bool = False
+    flags: int = 0
+    snr_db: float = NAN
+    end_index: int = 0
+    n_clipped: int = 0
+    n_missing: int = 0
+
+
+class StiffnessEstimator:
+    """Chunks -> estimates. Not thread-safe: call push/configure from one thread."""
+
+    def __init__(self, settings=None, calibration=None, builder=None):
+        self.settings = (settings or EstimatorSettings()).validate()
+        self.builder = builder or TableBuilder()
+        self.calibration = calibration
+        self.sequence = 0
+        self._prior = None
+        self._window = None
+        self._apply(self.settings, reset_window=True)
+        self.counts = {'estimates': 0, 'valid': 0, 'saturated': 0, 'gap': 0, 'ambiguous': 0,
+                       'no_signal': 0, 'out_of_range': 0, 'stale': 0}
+
+    # -- configuration ------------------------------------------------------------------
+    def _apply(self, s, reset_window):
+        self.builder.request(s.table_spec())
+        self.grip = GripMapping(s.ring, s.full_scale_force) if s.model == 'ring' else None
+        w_free = s.motor.free_speed(s.voltage)
+        self.spectral = SpectralConfig(w_min=s.min_speed_fraction * w_free,
+                                       w_max=s.max_speed_fraction * w_free)
+        if reset_window or self._window is None:
+            self._window = SlidingWindow(s.window_duration, 1.0 / s.output_rate,
+                                         stamp_tolerance=s.stamp_tolerance,
+                                         max_windows_per_push=s.max_windows_per_chunk)
+
+    def configure(self, settings):
+        """Apply new settings live. A new motor/body configuration requests a new table
+        (estimates carry FLAG_TABLE_STALE until it is ready) and drops the continuity
+        prior; a new window length or rate restarts the window."""
+        settings = settings.validate()
+        old = self.settings
+        self.settings = settings
+        if settings.table_spec() != old.table_spec():
+            self._prior = None
+        reset = (settings.window_duration != old.window_duration
+                 or settings.output_rate != old.output_rate
+                 or settings.stamp_tolerance != old.stamp_tolerance)
+        self._apply(settings, reset)
+
+    def set_calibration(self, calibration):
+        if calibration is not None and not isinstance(calibration, Calibration):
+            raise TypeError('calibration must be a Calibration or None')
+        self.calibration = calibration
+
+    @property
+    def window_stats(self):
+        return self._window.stats
+
+    # -- data ---------------------------------------------------------------------------
+    def push(self, chunk):
+        """Feed one :class:`Chunk`; returns the estimates of the windows it completed."""
+        return [self._estimate(w) for w in self._window.push(chunk)]
+
+    def _estimate(self, win):
+        s = self.settings
+        clip = s.sensor_range if s.sensor_range > 0 else win.clip_level
+        tone = estimate_tone(win.samples, win.sample_rate, self.spectral,
+                             clip_level=clip if clip > 0 else None)
+        stamp = win.end_stamp if win.end_stamp is not None else win.end_index / win.sample_rate
+        self.sequence += 1
+        e = Estimate(stamp=stamp, sequence=self.sequence, window_duration=win.duration,
+                     end_index=win.end_index, n_clipped=tone.n_clipped, n_missing=tone.n_missing)
+        flags = (win.flags | tone.flags) & PUBLISHED_FLAGS
+        e.snr_db = tone.snr_db
+        table = self.builder.table
+        if self.builder.stale:
+            flags |= FLAG_TABLE_STALE
+        if tone.ok:
+            e.motor_frequency = tone.frequency
+            e.motor_frequency_variance = tone.frequency_variance
+            e.vibration_amplitude = tone.amplitude
+            e.vibration_amplitude_variance = tone.amplitude_variance
+        if tone.ok and table is not None:
+            prior = self._prior
+            if prior is not None and stamp - prior.time > s.prior_timeout:
+                prior = None
+            inv = invert(table, tone.frequency, tone.frequency_variance, tone.amplitude,
+                         tone.amplitude_variance, prior=prior, time_now=stamp, config=s.inversion)
+            flags |= inv.flags & PUBLISHED_FLAGS
+            e.stiffness, e.stiffness_variance = inv.stiffness, inv.stiffness_variance
+            e.damping, e.damping_variance = inv.damping, inv.damping_variance
+            e.branch = inv.branch
+            clean = not (inv.flags & (FLAG_AMBIGUOUS | FLAG_OUT_OF_RANGE | FLAG_NO_SIGNAL))
+            if clean and not (flags & FLAG_TABLE_STALE) and np.isfinite(inv.stiffness_variance):
+                self._prior = inv.prior(stamp, tone.frequency)
+            if self.grip is not None and np.isfinite(inv.stiffness):
+                g = self.grip.from_stiffness(inv.stiffness, inv.stiffness_variance)
+                flags |= g.flags
+                e.muscle_stiffness, e.muscle_stiffness_variance = g.muscle_stiffness, g.muscle_stiffness_variance
+                e.normalized_force_level, e.normalized_force_level_variance = g.nfl, g.nfl_variance
+                e.grip_force, e.grip_force_variance = g.grip_force, g.grip_force_variance
+        if tone.ok and self.calibration is not None and s.model == 'ring':
+            f, v = self.calibration.force(tone.frequency, tone.amplitude,
+                                          tone.frequency_variance, tone.amplitude_variance)
+            e.grip_force, e.grip_force_variance = f, v
+            flags |= FLAG_CALIBRATED
+            if not self.calibration.in_range(tone.frequency, tone.amplitude):
+                flags |= FLAG_OUT_OF_RANGE
+        e.flags = int(flags)
+        e.valid = bool(tone.ok and np.isfinite(e.stiffness) and is_valid(flags))
+        c = self.counts
+        c['estimates'] += 1
+        c['valid'] += e.valid
+        for name, bit in (('saturated', FLAG_SATURATED), ('gap', FLAG_GAP), ('ambiguous', FLAG_AMBIGUOUS),
+                          ('no_signal', FLAG_NO_SIGNAL), ('out_of_range', FLAG_OUT_OF_RANGE),
+                          ('stale', FLAG_TABLE_STALE)):
+            c[name] += bool(flags & bit)
+        return e
+
+    def close(self):
+        self.builder.close()
+
+
+def chunk_from_arrays(first_sample_index, sample_rate, samples, saturated_count=0, stamp=None,
+                      sequence=None, sensor_range=0.0):
+    """Convenience constructor of a :class:`~.window.Chunk`."""
+    return Chunk(int(first_sample_index), float(sample_rate), np.asarray(samples),
+                 int(saturated_count), stamp, sequence, float(sensor_range))
