@@ -1,0 +1,475 @@
+"""Shared rclpy node of the simulated rigs: parameters in, messages out, time and clock.
+
+All physics and measurement live in :mod:`ring_sensor_sim.rig` (ROS-free); this module
+only maps ROS parameters to rig parameters (same names), rig chunks to messages, and
+services to rig calls. See ``ring_sensor_sim/doc/nodes.md``.
+
+Timing
+------
+* ``clock_mode: real_time`` (default): sample ``i`` is stamped ``t0 + i / sample_rate``
+  with ``t0`` the ROS time at start. A timer checks the monotonic clock and produces every
+  whole chunk that is due, so the stream never drifts from the wall clock (late timer
+  ticks are caught up, never skipped).
+* ``clock_mode: fast``: chunks as fast as the CPU allows (or up to ``max_real_time_factor``
+  x real time), stamped with the simulated time ``i / sample_rate`` from 0, which is
+  also published on ``/clock`` (before the data it covers).
+* ``duration`` > 0: the node publishes exactly ``duration`` seconds of samples and exits.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import time
+from typing import Dict, List
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy,
+                       qos_profile_sensor_data)
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+
+from ring_sensor_msgs.msg import AccelChunk, GroundTruth, MotorState, ScheduleProgress
+from ring_sensor_msgs.srv import LoadPreset, LoadSchedule
+
+from ..rig import PRESETS, ModelParameterError, Rig, RigChunk, parameter_specs
+
+#: QoS of ``accel`` (architecture.md): reliable keep-last 50, so a reliable recorder gets
+#: every chunk and best-effort readers still match.
+ACCEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+RELIABLE_10 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE)
+#: ground truth / wrench arrive in bursts of state_rate / chunk rate per chunk
+RELIABLE_50 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                         reliability=ReliabilityPolicy.RELIABLE)
+
+_TYPES = {'float': ParameterType.PARAMETER_DOUBLE, 'int': ParameterType.PARAMETER_INTEGER,
+          'bool': ParameterType.PARAMETER_BOOL, 'str': ParameterType.PARAMETER_STRING}
+
+#: node-only parameters: name -> (kind, default, description, range or None, read_only)
+_NODE_PARAMS = {
+    'clock_mode': ('str', 'real_time', "'real_time' (stamps = ROS time at sample time, paced by "
+                   "the wall clock) or 'fast' (as fast as possible, stamps = simulated time, "
+                   'published on /clock)', None, True),
+    'duration': ('float', 0.0, '[s] simulated time to run, then exit (0 = run until stopped)',
+                 (0.0, 1e7), True),
+    'max_real_time_factor': ('float', 0.0, '[1] fast mode only: at most this many times real '
+                             'time (0 = unlimited)', (0.0, 1e6), False),
+    'preset': ('str', '', 'preset loaded and started at startup ("" = none); see the '
+               'load_preset service', None, True),
+}
+
+_MAX_BATCH_WALL = 0.02    # s of work per timer callback before services get a turn
+
+
+def _to_time(seconds: float) -> Time:
+    sec = math.floor(seconds)
+    nsec = int(round((seconds - sec) * 1e9))
+    if nsec >= 1_000_000_000:
+        sec, nsec = sec + 1, nsec - 1_000_000_000
+    return Time(sec=int(sec), nanosec=nsec)
+
+
+def _f32(a) -> array.array:
+    out = array.array('f')
+    out.frombytes(np.ascontiguousarray(a, dtype=np.float32).tobytes())
+    return out
+
+
+class SimNode(Node):
+    """Base of BeamNode and RingNode (``kind`` 'beam' or 'ring', ``rig_class``)."""
+
+    kind = ''
+    rig_class = Rig
+    #: frame-id parameters of this node: name -> (default, description)
+    frames: Dict[str, tuple] = {}
+
+    def __init__(self, node_name: str, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._specs = {s.name: s for s in parameter_specs(self.kind)}
+        self._declare()
+        v = {n: self.get_parameter(n).value for n in self._specs}
+        self._mode = self.get_parameter('clock_mode').value
+        if self._mode not in ('real_time', 'fast'):
+            raise ModelParameterError('clock_mode', self._mode, "'real_time' or 'fast'")
+        self._duration = float(self.get_parameter('duration').value)
+        self._rtf_limit = float(self.get_parameter('max_real_time_factor').value)
+        self._rig = self.rig_class(v)          # raises ModelParameterError naming the field
+        self._frames = {}
+        for name in self.frames:
+            self._frames[name] = self.get_parameter(name).value
+
+        self._pub_accel = self.create_publisher(AccelChunk, 'accel', ACCEL_QOS)
+        self._pub_motor = self.create_publisher(MotorState, 'motor_state', qos_profile_sensor_data)
+        self._pub_truth = self.create_publisher(GroundTruth, 'ground_truth', RELIABLE_50)
+        self._pub_progress = self.create_publisher(ScheduleProgress, 'schedule_progress',
+                                                   RELIABLE_10)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_10)
+        self._pub_clock = (self.create_publisher(Clock, '/clock', RELIABLE_10)
+                           if self._mode == 'fast' else None)
+        self._extra_publishers()
+
+        self.create_service(LoadSchedule, 'load_schedule', self._srv_load_schedule)
+        self.create_service(LoadPreset, 'load_preset', self._srv_load_preset)
+        self.create_service(Trigger, 'start', self._srv_start)
+        self.create_service(Trigger, 'stop', self._srv_stop)
+        self.create_service(Trigger, 'reset', self._srv_reset)
+
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+
+        preset = self.get_parameter('preset').value
+        if preset:
+            self._rig.load_preset(preset, start=True)
+
+        self.done = rclpy.task.Future()
+        self._total_samples = (int(round(self._duration * self._rig.sample_rate))
+                               if self._duration > 0 else None)
+        # time bases: wall (monotonic) for pacing, ROS time at sample 0 for stamps
+        self._mono0 = time.monotonic()
+        self._ros0 = self.get_clock().now().nanoseconds * 1e-9
+        self._last_progress_t = -math.inf
+        self._diag = {'mono': self._mono0, 'samples': 0, 'chunks': 0, 'sat': 0}
+        self._sat_total = 0
+        self._chunks_total = 0
+        self._lag_max = 0
+        fs = self._rig.sample_rate
+        period = 0.0005 if self._mode == 'fast' else min(0.01, 0.5 * self._rig.chunk_duration)
+        self._timer = self.create_timer(period, self._tick)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(
+            f'{self.kind} rig: {fs:g} Hz, {self._rig.chunk_size} samples/chunk, state '
+            f'{self._rig.state_rate:g} Hz, clock_mode {self._mode}, duration '
+            f'{self._duration:g} s, preset {preset or "-"}; {self._rig.configuration}')
+
+    # ------------------------------------------------------------ parameters
+    def _declare(self):
+        ns = self.get_namespace().strip('/')
+        prefix = f'{ns}/' if ns else ''
+        for spec in self._specs.values():
+            self.declare_parameter(spec.name, spec.default, self._descriptor(
+                spec.name, spec.kind, spec.description + f' (allowed: {spec.allowed()})',
+                (spec.lo, spec.hi) if spec.kind in ('float', 'int') and spec.lo is not None
+                else None, spec.read_only))
+        for name, (kind, default, desc, rng, ro) in _NODE_PARAMS.items():
+            self.declare_parameter(name, default, self._descriptor(name, kind, desc, rng, ro))
+        for name, (default, desc) in self.frames.items():
+            self.declare_parameter(name, prefix + default, self._descriptor(
+                name, 'str', desc + ' (default prefixed with the namespace)', None, True))
+
+    @staticmethod
+    def _descriptor(name, kind, description, rng, read_only) -> ParameterDescriptor:
+        d = ParameterDescriptor(name=name, type=_TYPES[kind], description=description,
+                                read_only=bool(read_only))
+        if rng is not None and kind == 'float':
+            d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
+                                                         to_value=float(rng[1]), step=0.0)]
+        elif rng is not None and kind == 'int':
+            d.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
+        return d
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        changes = {}
+        for p in params:
+            if p.name in self._specs:
+                changes[p.name] = p.value
+            elif p.name == 'max_real_time_factor':
+                v = p.value
+                if not isinstance(v, float) or not math.isfinite(v) or v < 0:
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'invalid max_real_time_factor={v!r}: allowed finite >= 0 '
+                               '(0 = unlimited)')
+        try:
+            self._rig.check_parameters(changes)
+        except ModelParameterError as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, params):
+        changes = {p.name: p.value for p in params if p.name in self._specs}
+        for p in params:
+            if p.name == 'max_real_time_factor':
+                self._rtf_limit = float(p.value)
+                self._repace()
+        if changes:
+            try:
+                self._rig.set_parameters(changes)
+            except ModelParameterError as e:   # checked in _on_set_parameters
+                self.get_logger().error(f'parameter change not applied: {e}')
+                return
+            self.get_logger().info(
+                'parameters applied from sample %d: %s' % (
+                    self._rig.sample_index,
+                    ', '.join(f'{k}={v!r}' for k, v in changes.items())))
+
+    # -------------------------------------------------------------- services
+    def _srv_load_schedule(self, req, resp):
+        interp = {LoadSchedule.Request.INTERPOLATION_STEP: 'step',
+                  LoadSchedule.Request.INTERPOLATION_LINEAR: 'linear'}.get(req.interpolation)
+        try:
+            if interp is None:
+                raise ModelParameterError('interpolation', req.interpolation,
+                                          '0 (INTERPOLATION_STEP) or 1 (INTERPOLATION_LINEAR)')
+            resp.duration = self._rig.load_schedule(
+                list(req.times), stiffness=list(req.stiffness), damping=list(req.damping),
+                normalized_force_level=list(req.normalized_force_level), interpolation=interp,
+                repeat=req.repeat, hold_last=req.hold_last, start=req.start, name='custom')
+        except ModelParameterError as e:
+            resp.success, resp.message = False, str(e)
+            return resp
+        resp.success = True
+        resp.message = (f'loaded {len(req.times)} breakpoints ({interp}, '
+                        f'{"repeat, " if req.repeat else ""}{resp.duration:g} s per cycle), '
+                        f'{"started" if req.start else "call start to play"}')
+        self._last_progress_t = -math.inf
+        return resp
+
+    def _srv_load_preset(self, req, resp):
+        presets = PRESETS[self.kind]
+        if not req.name:
+            resp.success = True
+            resp.message = '; '.join(f'{k}: {v}' for k, v in presets.items())
+            return resp
+        try:
+            resp.duration = self._rig.load_preset(req.name, start=req.start)
+        except ModelParameterError as e:
+            resp.success, resp.message = False, str(e)
+            return resp
+        resp.success = True
+        resp.message = f'loaded {req.name} ({resp.duration:g} s){", started" if req.start else ""}'
+        self._last_progress_t = -math.inf
+        return resp
+
+    def _srv_start(self, req, resp):
+        resp.success = self._rig.start()
+        resp.message = 'schedule playing' if resp.success else 'no schedule loaded'
+        self._last_progress_t = -math.inf
+        return resp
+
+    def _srv_stop(self, req, resp):
+        resp.success = self._rig.stop()
+        resp.message = 'schedule paused' if resp.success else 'no schedule loaded'
+        self._last_progress_t = -math.inf
+        return resp
+
+    def _srv_reset(self, req, resp):
+        self._rig.reset()
+        resp.success = True
+        resp.message = f'at rest from sample {self._rig.sample_index}; schedule rewound'
+        self._last_progress_t = -math.inf
+        return resp
+
+    # ------------------------------------------------------------- streaming
+    def _repace(self):
+        """Restart the fast-mode pacing origin (after a change of the speed limit)."""
+        self._mono0 = time.monotonic()
+        self._pace_index0 = self._rig.sample_index
+
+    def _due_samples(self, now: float) -> int:
+        fs = self._rig.sample_rate
+        if self._mode == 'real_time':
+            return int(math.floor((now - self._mono0) * fs))
+        if self._rtf_limit > 0:
+            i0 = getattr(self, '_pace_index0', 0)
+            return i0 + int(math.floor((now - self._mono0) * fs * self._rtf_limit))
+        return self._rig.sample_index + self._rig.chunk_size
+
+    def _tick(self):
+        if self.done.done():
+            return
+        t_start = time.monotonic()
+        rig = self._rig
+        while True:
+            now = time.monotonic()
+            due = self._due_samples(now)
+            n = rig.chunk_size
+            if self._total_samples is not None:
+                n = min(n, self._total_samples - rig.sample_index)
+                if n <= 0:
+                    self._finish()
+                    return
+            if rig.sample_index + n > due:
+                break
+            self._lag_max = max(self._lag_max, due - rig.sample_index - n)
+            chunk = rig._produce(n) if n != rig.chunk_size else rig.step()
+            self._publish(chunk)
+            if now - t_start > _MAX_BATCH_WALL:
+                break    # let services and parameter changes in; the rest is still due
+
+    def _finish(self):
+        for pub in self._reliable_publishers():
+            try:
+                pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+            except Exception:  # noqa: BLE001 - best effort at shutdown
+                pass
+        self._publish_diagnostics()
+        self.get_logger().info(f'duration {self._duration:g} s done: {self._chunks_total} chunks, '
+                               f'{self._rig.sample_index} samples')
+        self.done.set_result(True)
+
+    def _reliable_publishers(self):
+        return [self._pub_accel, self._pub_truth, self._pub_progress] + self._extra_reliable()
+
+    def _stamp(self, t_sim: float) -> Time:
+        return _to_time(t_sim if self._mode == 'fast' else self._ros0 + t_sim)
+
+    def _publish(self, c: RigChunk):
+        rig = self._rig
+        if self._pub_clock is not None:
+            self._pub_clock.publish(Clock(clock=_to_time(c.t0 + c.duration)))
+        m = AccelChunk()
+        m.header = Header(stamp=self._stamp(c.t0), frame_id=self._frames['accel_frame_id'])
+        m.sequence = c.sequence
+        m.first_sample_index = c.first_sample_index
+        m.sample_rate = c.sample_rate
+        m.x, m.y, m.z = _f32(c.accel.x), _f32(c.accel.y), _f32(c.accel.z)
+        m.vibration_axis = c.accel.vibration_axis
+        m.range = float(c.accel.range)
+        m.saturated_count = c.accel.saturated_count
+        self._pub_accel.publish(m)
+        self._sat_total += c.accel.saturated_count
+        self._chunks_total += 1
+
+        mo, tr = c.motor, c.truth
+        strobe = rig.sensor.config.enabled and rig.sensor.config.strobe_enabled
+        mframe = self._frames['motor_frame_id']
+        bframe = self._frames['body_frame_id']
+        for k in range(len(mo)):
+            stamp = self._stamp(float(mo.t[k]))
+            ms = MotorState()
+            ms.header = Header(stamp=stamp, frame_id=mframe)
+            ms.sequence = int(mo.sequence[k])
+            ms.angular_velocity = float(mo.angular_velocity[k])
+            ms.angular_velocity_variance = float(mo.angular_velocity_variance[k])
+            ms.angle = math.nan if strobe else float(mo.angle[k])
+            ms.voltage = float(mo.voltage[k])
+            ms.current = float(mo.current[k])
+            ms.torque = math.nan if strobe else float(mo.torque[k])
+            self._pub_motor.publish(ms)
+            g = GroundTruth()
+            g.header = Header(stamp=stamp, frame_id=bframe)
+            g.sequence = int(tr.sequence[k])
+            g.stiffness = float(tr.stiffness[k])
+            g.skin_stiffness = float(tr.skin_stiffness[k])
+            g.muscle_stiffness = float(tr.muscle_stiffness[k])
+            g.damping = float(tr.damping[k])
+            g.damping_ratio = float(tr.damping_ratio[k])
+            g.system_mass = float(tr.system_mass[k])
+            g.normalized_force_level = float(tr.normalized_force_level[k])
+            g.grip_force = float(tr.grip_force[k])
+            self._pub_truth.publish(g)
+            self._publish_extra(stamp, c, k)
+
+        p = c.progress
+        t_end = c.t0 + c.duration
+        if t_end - self._last_progress_t >= 0.1 - 1e-9:
+            self._last_progress_t = t_end
+            sp = ScheduleProgress()
+            sp.header = Header(stamp=self._stamp(t_end), frame_id='')
+            sp.name = p.name
+            sp.running = p.running
+            sp.repeat = p.repeat
+            sp.elapsed = float(p.elapsed)
+            sp.duration = float(p.duration)
+            sp.segment_index = int(p.segment_index)
+            sp.segment_count = int(p.segment_count)
+            sp.cycle = int(p.cycle)
+            sp.stiffness = float(p.stiffness) if p.loaded else float(rig.configuration.stiffness)
+            sp.damping = float(p.damping) if p.loaded else float(rig.configuration.damping)
+            self._pub_progress.publish(sp)
+
+    def _extra_publishers(self):
+        pass
+
+    def _extra_reliable(self) -> List:
+        return []
+
+    def _publish_extra(self, stamp, chunk: RigChunk, k: int):
+        pass
+
+    # ----------------------------------------------------------- diagnostics
+    def _publish_diagnostics(self):
+        now = time.monotonic()
+        d = self._diag
+        wall = max(now - d['mono'], 1e-9)
+        rig = self._rig
+        samples = rig.sample_index - d['samples']
+        chunks = self._chunks_total - d['chunks']
+        sat = self._sat_total - d['sat']
+        rtf = samples / rig.sample_rate / wall
+        self._diag = {'mono': now, 'samples': rig.sample_index, 'chunks': self._chunks_total,
+                      'sat': self._sat_total}
+        lag = self._lag_max
+        self._lag_max = 0
+        st = DiagnosticStatus()
+        st.name = f'{self.get_name()}: {self.kind} simulator'
+        st.hardware_id = f'simulated {self.kind} rig ({self.get_fully_qualified_name()})'
+        level, msg = DiagnosticStatus.OK, 'streaming'
+        if self._mode == 'real_time' and self._diag_count_ok() and rtf < 0.95:
+            level, msg = DiagnosticStatus.WARN, f'behind real time (factor {rtf:.2f})'
+        if sat:
+            level = max(level, DiagnosticStatus.WARN)
+            msg = f'{msg}; accelerometer saturated in {sat} samples'
+        if self.done.done():
+            msg = 'finished'
+        st.level = level
+        st.message = msg
+        prog = rig.progress()
+        vals = {
+            'clock_mode': self._mode,
+            'sample_rate [Hz]': f'{rig.sample_rate:g}',
+            'measured_sample_rate [Hz]': f'{samples / wall:.1f}',
+            'chunk_rate [1/s]': f'{chunks / wall:.2f}',
+            'real_time_factor': f'{rtf:.3f}',
+            'saturated_count (last period)': str(sat),
+            'saturated_count (total)': str(self._sat_total),
+            'max_lag [samples]': str(lag),
+            'chunks_published': str(self._chunks_total),
+            'simulated_time [s]': f'{rig.time:.3f}',
+            'schedule': (f'{prog.name} {"running" if prog.running else "stopped"} '
+                         f'{prog.elapsed:.2f}/{prog.duration:.2f} s') if prog.loaded else 'none',
+        }
+        st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
+        arr = DiagnosticArray()
+        arr.header = Header(stamp=self._stamp(rig.time))
+        arr.status = [st]
+        self._pub_diag.publish(arr)
+
+    def _diag_count_ok(self):
+        # skip the first period (start-up, numba load)
+        self._diag_periods = getattr(self, '_diag_periods', 0) + 1
+        return self._diag_periods > 1
+
+
+def run_node(node_class, args=None):
+    """Entry point body: spin until duration done / Ctrl-C; exit code 0, or 2 on bad
+    parameters (the error names the field and the allowed range)."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        try:
+            node = node_class()
+        except ModelParameterError as e:
+            rclpy.logging.get_logger(node_class.default_name).fatal(f'bad parameter: {e}')
+            return 2
+        rclpy.spin_until_future_complete(node, node.done)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
