@@ -53,6 +53,8 @@ class EstimatorSettings:
     stamp_tolerance: float = 0.02            # [s]
     prior_timeout: float = 1.0               # [s] continuity prior older than this is dropped
     max_windows_per_chunk: int = 10
+    ode_points: int = 81                     # ODE-refined points per table curve (0 = none)
+    use_motor_state: bool = False            # fuse an external speed reading (encoder/strobe)
     inversion: InversionConfig = field(default_factory=InversionConfig)
 
     def validate(self):
@@ -79,7 +81,7 @@ class EstimatorSettings:
                          off_balance_mass=self.off_balance_mass, eccentricity=self.eccentricity,
                          system_mass=self.system_mass if self.model == 'ring' else None,
                          motor=self.motor, ring=self.ring, beam=self.beam,
-                         n_points=int(self.table_points))
+                         n_points=int(self.table_points), ode_points=int(self.ode_points))
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes).validate()
@@ -125,6 +127,7 @@ class StiffnessEstimator:
         self.sequence = 0
         self._prior = None
         self._window = None
+        self._speed = None          # (stamp, speed, variance) of an external speed reading
         self._apply(self.settings, reset_window=True)
         self.counts = {'estimates': 0, 'valid': 0, 'saturated': 0, 'gap': 0, 'ambiguous': 0,
                        'no_signal': 0, 'out_of_range': 0, 'stale': 0}
@@ -160,6 +163,15 @@ class StiffnessEstimator:
             raise TypeError('calibration must be a Calibration or None')
         self.calibration = calibration
 
+    def set_speed_measurement(self, stamp, speed, variance):
+        """External speed reading (MotorState from an encoder/strobe): [s], [rad/s],
+        [rad^2/s^2]. Fused (inverse-variance) with the accelerometer's frequency when
+        ``use_motor_state`` is set and the reading falls inside the window; readings with
+        a variance <= 0 (exact simulator truth would make the accelerometer irrelevant)
+        or unknown (-1) are ignored."""
+        if np.isfinite(speed) and np.isfinite(variance) and variance > 0:
+            self._speed = (float(stamp), float(speed), float(variance))
+
     @property
     def window_stats(self):
         return self._window.stats
@@ -183,6 +195,12 @@ class StiffnessEstimator:
         table = self.builder.table
         if self.builder.stale:
             flags |= FLAG_TABLE_STALE
+        if tone.ok and s.use_motor_state and self._speed is not None:
+            ts, ws, vs = self._speed
+            if stamp - win.duration <= ts <= stamp + 1e-3:
+                v = 1.0 / (1.0 / tone.frequency_variance + 1.0 / vs)
+                tone.frequency = v * (tone.frequency / tone.frequency_variance + ws / vs)
+                tone.frequency_variance = v
         if tone.ok:
             e.motor_frequency = tone.frequency
             e.motor_frequency_variance = tone.frequency_variance

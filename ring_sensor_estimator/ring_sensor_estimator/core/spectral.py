@@ -173,9 +173,21 @@ def _design_multi(ws, n):
     return np.column_stack(cols)
 
 
+def _lsq(a, y):
+    """Least squares by the normal equations (a few well-conditioned columns: cos/sin of
+    distinct frequencies over centred indices), falling back to lstsq if singular."""
+    ata = a.T @ a
+    aty = a.T @ y
+    try:
+        coef = np.linalg.solve(ata, aty)
+    except np.linalg.LinAlgError:
+        coef = np.linalg.lstsq(a, y, rcond=None)[0]
+    return coef, ata
+
+
 def _solve(w, n, y, harmonics):
     a = _design(w, n, harmonics)
-    coef, *_ = np.linalg.lstsq(a, y, rcond=None)
+    coef, _ = _lsq(a, y)
     r = y - a @ coef
     return coef, float(r @ r)
 
@@ -267,10 +279,10 @@ def estimate_tone(samples, sample_rate, config=None, *, clip_level=None, valid=N
         on the samples used: (a, b) Mahalanobis norm / 2, ~ Exp(1) if there is no line.
         Exact for masks and gaps (no spectral leakage through the holes)."""
         a = _design_multi(ws, nu)
-        coef, *_ = np.linalg.lstsq(a, yu, rcond=None)
+        coef, ata = _lsq(a, yu)
         r = yu - a @ coef
         s2 = max(float(r @ r) / max(1, len(yu) - a.shape[1]), np.finfo(float).tiny)
-        cov = s2 * np.linalg.pinv(a.T @ a)
+        cov = s2 * np.linalg.pinv(ata)
         sl = slice(1 + 2 * j, 3 + 2 * j)
         p = coef[sl]
         amp2 = [float(coef[1 + 2 * i] ** 2 + coef[2 + 2 * i] ** 2) for i in range(len(ws))]
