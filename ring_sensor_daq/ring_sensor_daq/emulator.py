@@ -12,7 +12,7 @@ Fault injection (seeded): ``--bad-crc-rate`` (flip a bit in a frame's samples/CR
 ``--garbage-rate`` (random bytes before a frame), ``--drop-byte-rate`` (delete one byte of
 a frame), ``--drop-frame-rate`` (skip a frame), ``--unplug-after S --unplug-for D`` (close
 the pty and remove the link for D s, then come back with restarted counters, like a
-re-plugged MCU), ``--duration`` (stop and close). Host commands ``V <volts>`` on the same
+re-plugged MCU; SIGUSR1 does the same at once), ``--duration`` (stop and close). Host commands ``V <volts>`` on the same
 port set the motor voltage (used by the model signal). ``--log`` writes one JSON line per
 frame (sequence, first index, what was done to it), ``--stats`` a JSON summary at exit.
 
@@ -223,6 +223,7 @@ class Emulator:
                           garbage_bytes=0, drop_byte=0, dropped=0, unsent=0, unplugs=0,
                           commands=[], samples=0)
         self._stop = False
+        self._unplug_now = False
         self._cmd = b''
 
     def _record(self, seq, index, n, what):
@@ -293,7 +294,8 @@ class Emulator:
             now = time.monotonic()
             if a.duration is not None and now - t_start >= a.duration:
                 break
-            if unplug_at is not None and now >= unplug_at:
+            if (unplug_at is not None and now >= unplug_at) or self._unplug_now:
+                self._unplug_now = False
                 self.port.close()
                 self.stats['unplugs'] += 1
                 print('device_emulator: unplugged', file=sys.stderr, flush=True)
@@ -344,8 +346,11 @@ def main(argv=None):
 
     def stop(signum, frame):
         emu._stop = True
+    def unplug(signum, frame):
+        emu._unplug_now = True
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGUSR1, unplug)
     emu.run()
     return 0
 

@@ -1,0 +1,251 @@
+"""daq_node through the real ROS graph: lifecycle transitions by the ChangeState service,
+parameter validation by SetParameters, data on accel from a replay file and from the
+serial emulator over a pty, device loss and recovery seen on /diagnostics.
+
+The node runs in its own process group (conftest ros_process: SIGINT, then SIGKILL)."""
+
+import os
+import signal
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from lifecycle_msgs.msg import State, Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
+from ring_sensor_msgs.msg import AccelChunk, MotorState  # noqa: E402
+
+from ring_sensor_conftest import spin_until  # noqa: E402
+from ring_sensor_daq.conversion import STANDARD_GRAVITY  # noqa: E402
+
+pytestmark = pytest.mark.ros
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from test_serial_pty import Emulator  # noqa: E402
+
+RATE = 2000.0
+SENS6 = 0.206          # MMA7361L V/g at 6 g (data sheet)
+
+
+class Client:
+    def __init__(self, node, ns):
+        self.node, self.ns = node, ns
+        self.change = node.create_client(ChangeState, f'{ns}/daq_node/change_state')
+        self.get = node.create_client(GetState, f'{ns}/daq_node/get_state')
+        self.setp = node.create_client(SetParameters, f'{ns}/daq_node/set_parameters')
+        self.accel, self.diag, self.motor = [], [], []
+        node.create_subscription(AccelChunk, f'{ns}/accel', self.accel.append,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(MotorState, f'{ns}/motor_state', self.motor.append,
+                                 qos_profile_sensor_data)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, 50)
+        assert self.change.wait_for_service(timeout_sec=20), 'daq_node did not come up'
+
+    def _diag(self, msg):
+        for st in msg.status:
+            if st.name.startswith(f'{self.ns}/daq_node'):
+                self.diag.append((time.monotonic(), st))
+
+    def call(self, client, req, timeout=10):
+        fut = client.call_async(req)
+        assert spin_until(self.node, fut.done, timeout), 'service call timed out'
+        return fut.result()
+
+    def transition(self, tid):
+        return self.call(self.change, ChangeState.Request(transition=Transition(id=tid))).success
+
+    def state(self):
+        return self.call(self.get, GetState.Request()).current_state.id
+
+    def set(self, name, value):
+        if isinstance(value, bool):
+            pv = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+        elif isinstance(value, float):
+            pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        elif isinstance(value, int):
+            pv = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+        else:
+            pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+        res = self.call(self.setp, SetParameters.Request(
+            parameters=[Parameter(name=name, value=pv)]))
+        return res.results[0]
+
+    def spin(self, seconds):
+        spin_until(self.node, lambda: False, seconds)
+
+    def last_diag(self):
+        return self.diag[-1][1] if self.diag else None
+
+
+def values(st):
+    return {kv.key: kv.value for kv in st.values}
+
+
+@pytest.fixture
+def replay_csv(tmp_path):
+    k = np.arange(int(RATE * 30))        # 30 s of data at 2 kHz
+    volts = 1.65 + 0.5 * np.sin(2 * np.pi * 37.0 * k / RATE)
+    path = tmp_path / 'rec.csv'
+    with open(path, 'w') as f:
+        f.write(f'# sample_rate: {RATE}\n# units: V\nz\n')
+        f.write(''.join(f'{float(v)!r}\n' for v in volts))
+    return str(path), volts
+
+
+def test_lifecycle_through_change_state(ros_process, rclpy_node, replay_csv):
+    path, volts = replay_csv
+    ns = '/lc'
+    proc = ros_process('ring_sensor_daq', 'daq_node', ros_args=[
+        '-r', f'__ns:={ns}', '-p', 'backend:=replay', '-p', f'replay.file:={path}',
+        '-p', 'sample_rate:=0.0', '-p', 'chunk_size:=100', '-p', 'accel_range_g:=6.0',
+        '-p', 'diagnostics_period:=0.2', '-p', 'accel_frame_id:=ring_accel'])
+    c = Client(rclpy_node, ns)
+    assert c.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert c.transition(Transition.TRANSITION_CONFIGURE)
+    assert c.state() == State.PRIMARY_STATE_INACTIVE
+    c.spin(0.8)
+    assert c.accel == []                                 # inactive: nothing published
+    assert spin_until(rclpy_node, lambda: c.last_diag() is not None and
+                      values(c.last_diag())['lifecycle_state'] == 'inactive', 5)
+
+    assert c.transition(Transition.TRANSITION_ACTIVATE)
+    assert c.state() == State.PRIMARY_STATE_ACTIVE
+    assert spin_until(rclpy_node, lambda: len(c.accel) >= 15, 10), proc.output()
+    msgs = list(c.accel)
+    for a, b in zip(msgs, msgs[1:]):
+        assert b.sequence == a.sequence + 1
+        assert b.first_sample_index == a.first_sample_index + len(a.z)
+        ta = a.header.stamp.sec + a.header.stamp.nanosec * 1e-9
+        tb = b.header.stamp.sec + b.header.stamp.nanosec * 1e-9
+        # stamps follow the sample clock (slew limit 1 ms per chunk)
+        assert tb - ta == pytest.approx(len(a.z) / RATE, abs=1.1e-3)
+    m = msgs[0]
+    assert m.header.frame_id == 'ring_accel' and m.sample_rate == RATE
+    assert m.vibration_axis == AccelChunk.AXIS_Z and len(m.x) == 0 and len(m.y) == 0
+    assert m.range == pytest.approx(6 * STANDARD_GRAVITY, rel=1e-6)
+    for msg in msgs:
+        # inactive reading advanced the index; the file's sample at that position:
+        idx = msg.first_sample_index
+        expect = ((volts[idx:idx + len(msg.z)] - 1.65) / SENS6 * STANDARD_GRAVITY)
+        np.testing.assert_allclose(np.asarray(msg.z), expect, rtol=1e-6, atol=1e-5)
+        assert msg.saturated_count == 0
+
+    assert spin_until(rclpy_node, lambda: len(c.motor) > 2, 5)
+    assert np.isnan(c.motor[-1].angular_velocity) and c.motor[-1].voltage == 0.0
+
+    assert c.transition(Transition.TRANSITION_DEACTIVATE)
+    assert c.state() == State.PRIMARY_STATE_INACTIVE
+    c.spin(0.3)
+    n = len(c.accel)
+    c.spin(0.7)
+    assert len(c.accel) == n                             # stopped publishing
+    assert c.transition(Transition.TRANSITION_CLEANUP)
+    assert c.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert c.transition(Transition.TRANSITION_CONFIGURE)   # configurable again
+    assert c.transition(Transition.TRANSITION_ACTIVATE)
+    assert spin_until(rclpy_node, lambda: len(c.accel) > n + 5, 10)
+    assert c.accel[-1].sequence > c.accel[n - 1].sequence
+    assert c.transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
+    assert c.state() == State.PRIMARY_STATE_FINALIZED
+    assert proc.alive()
+
+
+def test_parameters_are_validated_and_applied_live(ros_process, rclpy_node, replay_csv):
+    path, volts = replay_csv
+    ns = '/pv'
+    ros_process('ring_sensor_daq', 'daq_node', ros_args=[
+        '-r', f'__ns:={ns}', '-p', 'backend:=replay', '-p', f'replay.file:={path}',
+        '-p', 'sample_rate:=0.0', '-p', 'motor_voltage_max:=3.0'])
+    c = Client(rclpy_node, ns)
+    assert c.transition(Transition.TRANSITION_CONFIGURE)
+    r = c.set('port', '/dev/ttyUSB9')
+    assert not r.successful and 'structural' in r.reason and 'port' in r.reason
+    r = c.set('voltage', 4.0)
+    assert not r.successful and 'voltage' in r.reason and 'motor_voltage_max' in r.reason
+    r = c.set('vibration_axis', 'w')
+    assert not r.successful and 'vibration_axis' in r.reason
+    r = c.set('accel_range_g', 3.0)
+    assert not r.successful and 'accel_range_g' in r.reason
+    r = c.set('z.sensitivity', 1e-5)
+    assert not r.successful and 'z.sensitivity' in r.reason
+    assert c.set('voltage', 2.5).successful
+    assert c.transition(Transition.TRANSITION_ACTIVATE)
+    assert spin_until(rclpy_node, lambda: len(c.accel) >= 3, 10)
+    # live calibration: a new zero-g offset shifts every reading by -0.1 V / 0.206 V/g * g
+    assert c.set('z.zero_g_offset', 1.75).successful
+    t_set = len(c.accel)
+    assert spin_until(rclpy_node, lambda: len(c.accel) >= t_set + 8, 10)
+    late = c.accel[-1]
+    idx = late.first_sample_index
+    expect = (volts[idx:idx + len(late.z)] - 1.75) / SENS6 * STANDARD_GRAVITY
+    np.testing.assert_allclose(np.asarray(late.z), expect, rtol=1e-6, atol=1e-5)
+    assert spin_until(rclpy_node, lambda: c.motor and c.motor[-1].voltage == 2.5, 5)
+
+
+def test_configure_fails_clearly_without_device(ros_process, rclpy_node, tmp_path):
+    ns = '/nf'
+    missing = str(tmp_path / 'no-such-tty')
+    ros_process('ring_sensor_daq', 'daq_node', ros_args=[
+        '-r', f'__ns:={ns}', '-p', 'backend:=serial', '-p', f'port:={missing}',
+        '-p', 'diagnostics_period:=0.2'])
+    c = Client(rclpy_node, ns)
+    assert not c.transition(Transition.TRANSITION_CONFIGURE)
+    assert c.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert spin_until(rclpy_node, lambda: c.last_diag() is not None and
+                      c.last_diag().level == DiagnosticStatus.ERROR, 5)
+    assert missing in c.last_diag().message
+
+
+def test_serial_device_loss_is_diagnosed_and_recovered(ros_process, rclpy_node, tmp_path):
+    emu = Emulator(tmp_path, '--axes', 'z', '--duration', '60', '--unplug-for', '1.5')
+    ns = '/sr'
+    try:
+        proc = ros_process('ring_sensor_daq', 'daq_node', ros_args=[
+            '-r', f'__ns:={ns}', '-p', 'backend:=serial', '-p', f'port:={emu.link}',
+            '-p', 'sample_rate:=5000.0', '-p', 'accel_range_g:=1.5',
+            '-p', 'diagnostics_period:=0.25', '-p', 'reconnect.initial_backoff:=0.05',
+            '-p', 'reconnect.max_backoff:=0.4', '-p', 'voltage:=1.2'])
+        c = Client(rclpy_node, ns)
+        assert c.transition(Transition.TRANSITION_CONFIGURE), proc.output()
+        assert c.transition(Transition.TRANSITION_ACTIVATE)
+        assert spin_until(rclpy_node, lambda: len(c.accel) > 20, 10)
+        assert spin_until(rclpy_node, lambda: c.last_diag() is not None and
+                          c.last_diag().level != DiagnosticStatus.ERROR, 5)
+        os.kill(emu.proc.pid, signal.SIGUSR1)              # unplug for 1.5 s
+        assert spin_until(rclpy_node, lambda: any(
+            st.level == DiagnosticStatus.ERROR and 'lost' in st.message for _, st in c.diag), 8)
+        t_err = next(t for t, st in c.diag if st.level == DiagnosticStatus.ERROR)
+        n_at_loss = len(c.accel)
+        assert spin_until(rclpy_node, lambda: len(c.accel) > n_at_loss + 20 and any(
+            t > t_err and st.level != DiagnosticStatus.ERROR for t, st in c.diag), 10), \
+            (proc.output(), [st.message for _, st in c.diag[-3:]], emu.proc.poll(), emu.proc.stderr.read() if emu.proc.poll() is not None else '')
+        assert c.state() == State.PRIMARY_STATE_ACTIVE      # no transition, no restart
+        assert proc.alive()
+        msgs = list(c.accel)
+        seqs = [m.sequence for m in msgs]
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))   # every chunk published
+        stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in msgs]
+        assert all(b > a for a, b in zip(stamps, stamps[1:]))       # never backwards
+        jumps = [(b.first_sample_index - a.first_sample_index - len(a.z), a, b)
+                 for a, b in zip(msgs, msgs[1:])]
+        big = [j for j in jumps if j[0] != 0]
+        assert all(j[0] > 0 for j in big)                  # index never goes back
+        outage = max(j[0] for j in big) / 5000.0
+        assert 1.0 <= outage <= 3.0                        # unplugged 1.5 s: a visible gap
+        c.spin(1.0)
+        after = values(c.diag[-1][1])
+        assert c.diag[-1][1].level != DiagnosticStatus.ERROR
+        assert int(after['losses']) >= 1 and int(after['device_resets']) >= 1
+        # achieved rate over the last diagnostics period (0.25 s) while streaming again
+        assert float(after['achieved_sample_rate']) == pytest.approx(5000, rel=0.3)
+    finally:
+        emu.stop()
+    stats = emu.summary()
+    # the motor voltage was sent at activation and again after the re-plug
+    assert stats['commands'].count(1.2) >= 1
