@@ -119,3 +119,36 @@ def test_hysteresis_of_slow_stiffness_sweep():
     assert h.jumps_up.size == 1 and h.jumps_down.size == 1
     assert band.max() < h.jumps_up[0] < K[K > band.max()][0]
     assert K[K < band.min()][-1] < h.jumps_down[0] < band.min()
+
+
+def test_slow_ode_sweep_follows_the_quasi_static_hysteresis():
+    """A slow stiffness ramp up and back down through the Eq. 9 ODE traces both
+    branches and jumps near the saddle-nodes of the energy balance."""
+    from ring_sensor_sim.model import Schedule, Simulator
+    c = presets.beam_experiment(2).configuration(1000.0)
+    K0, K1, T = 200.0, 12000.0, 20.0
+    h = hysteresis(c, 'stiffness', np.linspace(K0, K1, 1000))
+    (k_up,), (k_down,) = h.jumps_up, h.jumps_down
+    sim = Simulator(c.replace(stiffness=K0), sample_rate=1000.0)
+    sim.run(2.0)
+    sim.stiffness = Schedule.ramp(K0, K1, T)
+    up = sim.run(T)
+    sim.stiffness = Schedule.ramp(K1, K0, T, hold_last=2.0)
+    down = sim.run(T + 2.0)
+
+    def blocks(ch, n=50):
+        m = len(ch) // n
+        th = ch.angle[:m * n].reshape(m, n)
+        return ch.stiffness[:m * n].reshape(m, n).mean(1), (th[:, -1] - th[:, 0]) / ((n - 1) / 1000.0)
+
+    for ch, ref, kj in ((up, h.up, k_up), (down, h.down, k_down)):
+        k, w = blocks(ch)
+        q = np.interp(k, h.values, ref)
+        # q (quasi-static) jumps at the saddle-node kj; the ODE stays on its branch up to
+        # there (within 2 %), and within 1 s (20 blocks of 50 ms) after it has jumped to
+        # the other branch too (the finite ramp rate only delays the jump a little)
+        j = int(np.argmax(np.abs(w / q - 1) > 0.2))
+        assert k[j] == pytest.approx(kj, rel=0.05)
+        np.testing.assert_allclose(w[:j - 3], q[:j - 3], rtol=0.02)   # (steep near kj)
+        np.testing.assert_allclose(w[j + 20:], q[j + 20:], rtol=0.02)
+        assert abs(w[j + 20] - w[j - 1]) > 0.3 * max(w[j - 1], w[j + 20])
