@@ -116,3 +116,11 @@ def test_optimization_ode_and_hybrid_agree_on_a_small_grid():
     b = studies.optimize(method='hybrid', **kw)
     np.testing.assert_allclose(a.speed, b.speed, rtol=0.01)
     assert a.best == b.best
+
+
+def test_time_series_acceleration_is_the_second_derivative_of_displacement():
+    c = presets.beam_experiment(1).configuration(1500.0)
+    ts = studies.time_series(c, duration=0.5, sample_rate=50_000.0)
+    x, a, dt = ts['displacement'], ts['acceleration'], 1 / 50_000.0
+    fd = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt ** 2
+    np.testing.assert_allclose(fd[-5000:], a[1:-1][-5000:], atol=2e-3 * np.max(np.abs(a)))

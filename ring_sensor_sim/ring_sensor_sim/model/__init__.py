@@ -26,7 +26,7 @@ __all__ = [
 
 from . import studies  # noqa: E402  (analyses: motor curves, sweeps, optimization)
 from .studies import (beam_sweep, grid_sweep, motor_curves, optimize, ring_sweep,  # noqa: E402
-                      sensitivity, voltage_speed)
+                      sensitivity, time_series, voltage_speed)
 
 __all__ += ['studies', 'beam_sweep', 'grid_sweep', 'motor_curves', 'optimize', 'ring_sweep',
-            'sensitivity', 'voltage_speed']
+            'sensitivity', 'time_series', 'voltage_speed']

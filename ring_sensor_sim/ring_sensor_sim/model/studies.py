@@ -29,7 +29,7 @@ from .presets import (BeamExperiment, RingExperiment, beam_experiment, ring_expe
                       sensitivity_base)
 from .steady import MAX_ROOTS, steady_map
 
-__all__ = ['motor_curves', 'beam_sweep', 'grid_sweep', 'sensitivity', 'voltage_speed',
+__all__ = ['time_series', 'motor_curves', 'beam_sweep', 'grid_sweep', 'sensitivity', 'voltage_speed',
            'ring_sweep', 'optimize', 'OptimizationResult', 'evaluate_designs', 'pareto_front',
            'linearity_metrics', 'to_jsonable', 'TABLE7', 'FIELDS']
 
@@ -126,6 +126,19 @@ def _solve(params: dict, motor: MotorParams, method: str, duration: float,
     if trace is not None:
         res['speed_trace'] = trace.reshape(shape + trace.shape[1:])
     return res
+
+
+# ------------------------------------------------------------- time series
+def time_series(config: Configuration, duration: float = 2.0, sample_rate: float = 10_000.0,
+                **sim_kw) -> dict:
+    """Spin-up from rest as time series (Figs. 23, 25, 28 traces): t, displacement,
+    velocity, acceleration (and in g), angle, angular_velocity, current, torque."""
+    ch = Simulator(config, sample_rate=sample_rate, **sim_kw).run(duration)
+    return {'t': ch.t, 'displacement': ch.displacement, 'velocity': ch.velocity,
+            'acceleration': ch.acceleration, 'acceleration_g': ch.acceleration / G,
+            'angle': ch.angle, 'angular_velocity': ch.angular_velocity,
+            'speed_rpm': ch.angular_velocity * RPM_PER_RAD_S, 'current': ch.current,
+            'torque': ch.torque, 'sample_rate': sample_rate}
 
 
 # ------------------------------------------------------------------- motor
