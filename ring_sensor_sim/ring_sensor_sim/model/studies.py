@@ -22,7 +22,7 @@ from typing import Callable, Dict, Optional, Sequence, Union
 
 import numpy as np
 
-from .dynamics import DEFAULT_MAX_STEP, DEFAULT_STEPS_PER_REV, Simulator, spin_up_batch
+from .dynamics import Simulator, spin_up_batch
 from .params import (G, RPM_PER_RAD_S, BeamParams, Configuration, ModelParameterError,
                      MotorParams, RingParams)
 from .presets import (BeamExperiment, RingExperiment, beam_experiment, ring_experiment,
