@@ -21,6 +21,7 @@ from __future__ import annotations
 import array
 import math
 import time
+from fractions import Fraction
 from typing import Dict, List
 
 import numpy as np
@@ -66,6 +67,9 @@ _NODE_PARAMS = {
                  (0.0, 1e7), True),
     'max_real_time_factor': ('float', 0.0, '[1] fast mode only: at most this many times real '
                              'time (0 = unlimited)', (0.0, 1e6), False),
+    'wait_for_subscribers': ('int', 0, 'start streaming only once accel has at least this many '
+                             'matched subscribers (scripted runs that must record from sample 0)',
+                             (0, 1000), True),
     'preset': ('str', '', 'preset loaded and started at startup ("" = none); see the '
                'load_preset service', None, True),
 }
@@ -73,12 +77,9 @@ _NODE_PARAMS = {
 _MAX_BATCH_WALL = 0.02    # s of work per timer callback before services get a turn
 
 
-def _to_time(seconds: float) -> Time:
-    sec = math.floor(seconds)
-    nsec = int(round((seconds - sec) * 1e9))
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return Time(sec=int(sec), nanosec=nsec)
+def _ns_to_time(ns: int) -> Time:
+    sec, nsec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
 
 
 def _f32(a) -> array.array:
@@ -120,11 +121,11 @@ class SimNode(Node):
                            if self._mode == 'fast' else None)
         self._extra_publishers()
 
-        self.create_service(LoadSchedule, 'load_schedule', self._srv_load_schedule)
-        self.create_service(LoadPreset, 'load_preset', self._srv_load_preset)
-        self.create_service(Trigger, 'start', self._srv_start)
-        self.create_service(Trigger, 'stop', self._srv_stop)
-        self.create_service(Trigger, 'reset', self._srv_reset)
+        self.create_service(LoadSchedule, '~/load_schedule', self._srv_load_schedule)
+        self.create_service(LoadPreset, '~/load_preset', self._srv_load_preset)
+        self.create_service(Trigger, '~/start', self._srv_start)
+        self.create_service(Trigger, '~/stop', self._srv_stop)
+        self.create_service(Trigger, '~/reset', self._srv_reset)
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
@@ -136,11 +137,11 @@ class SimNode(Node):
         self.done = rclpy.task.Future()
         self._total_samples = (int(round(self._duration * self._rig.sample_rate))
                                if self._duration > 0 else None)
-        # time bases: wall (monotonic) for pacing, ROS time at sample 0 for stamps
-        self._mono0 = time.monotonic()
-        self._ros0 = self.get_clock().now().nanoseconds * 1e-9
+        self._fs_frac = Fraction(self._rig.sample_rate)   # exact: stamps in integer ns
+        self._wait_subs = int(self.get_parameter('wait_for_subscribers').value)
+        self._streaming = self._wait_subs == 0
+        self._start_clocks()
         self._last_progress_t = -math.inf
-        self._diag = {'mono': self._mono0, 'samples': 0, 'chunks': 0, 'sat': 0}
         self._sat_total = 0
         self._chunks_total = 0
         self._lag_max = 0
@@ -170,8 +171,10 @@ class SimNode(Node):
 
     @staticmethod
     def _descriptor(name, kind, description, rng, read_only) -> ParameterDescriptor:
+        # dynamic_typing: the type is checked by our callback, whose reason names the field
+        # (rclpy's own type check does not) and which accepts an integer for a double
         d = ParameterDescriptor(name=name, type=_TYPES[kind], description=description,
-                                read_only=bool(read_only))
+                                read_only=bool(read_only), dynamic_typing=True)
         if rng is not None and kind == 'float':
             d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
                                                          to_value=float(rng[1]), step=0.0)]
@@ -186,7 +189,8 @@ class SimNode(Node):
                 changes[p.name] = p.value
             elif p.name == 'max_real_time_factor':
                 v = p.value
-                if not isinstance(v, float) or not math.isfinite(v) or v < 0:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or \
+                        not math.isfinite(v) or v < 0:
                     return SetParametersResult(
                         successful=False,
                         reason=f'invalid max_real_time_factor={v!r}: allowed finite >= 0 '
@@ -272,6 +276,14 @@ class SimNode(Node):
         return resp
 
     # ------------------------------------------------------------- streaming
+    def _start_clocks(self):
+        """Time bases: wall (monotonic) for pacing, ROS time at sample 0 for stamps."""
+        self._mono0 = time.monotonic()
+        self._pace_index0 = self._rig.sample_index
+        self._ros0_ns = self.get_clock().now().nanoseconds
+        self._diag = {'mono': self._mono0, 'samples': self._rig.sample_index,
+                      'chunks': 0, 'sat': 0}
+
     def _repace(self):
         """Restart the fast-mode pacing origin (after a change of the speed limit)."""
         self._mono0 = time.monotonic()
@@ -282,13 +294,18 @@ class SimNode(Node):
         if self._mode == 'real_time':
             return int(math.floor((now - self._mono0) * fs))
         if self._rtf_limit > 0:
-            i0 = getattr(self, '_pace_index0', 0)
+            i0 = self._pace_index0
             return i0 + int(math.floor((now - self._mono0) * fs * self._rtf_limit))
         return self._rig.sample_index + self._rig.chunk_size
 
     def _tick(self):
         if self.done.done():
             return
+        if not self._streaming:
+            if self._pub_accel.get_subscription_count() < self._wait_subs:
+                return
+            self._streaming = True
+            self._start_clocks()
         t_start = time.monotonic()
         rig = self._rig
         while True:
@@ -322,15 +339,22 @@ class SimNode(Node):
     def _reliable_publishers(self):
         return [self._pub_accel, self._pub_truth, self._pub_progress] + self._extra_reliable()
 
-    def _stamp(self, t_sim: float) -> Time:
-        return _to_time(t_sim if self._mode == 'fast' else self._ros0 + t_sim)
+    def _sim_ns(self, sample_index: int) -> int:
+        """Simulated time of a sample in integer nanoseconds (exact, no float drift)."""
+        f = self._fs_frac
+        return (int(sample_index) * 1_000_000_000 * f.denominator) // f.numerator
+
+    def _stamp(self, sample_index: int) -> Time:
+        ns = self._sim_ns(sample_index)
+        return _ns_to_time(ns if self._mode == 'fast' else self._ros0_ns + ns)
 
     def _publish(self, c: RigChunk):
         rig = self._rig
         if self._pub_clock is not None:
-            self._pub_clock.publish(Clock(clock=_to_time(c.t0 + c.duration)))
+            self._pub_clock.publish(Clock(clock=_ns_to_time(
+                self._sim_ns(c.first_sample_index + len(c)))))
         m = AccelChunk()
-        m.header = Header(stamp=self._stamp(c.t0), frame_id=self._frames['accel_frame_id'])
+        m.header = Header(stamp=self._stamp(c.first_sample_index), frame_id=self._frames['accel_frame_id'])
         m.sequence = c.sequence
         m.first_sample_index = c.first_sample_index
         m.sample_rate = c.sample_rate
@@ -347,7 +371,7 @@ class SimNode(Node):
         mframe = self._frames['motor_frame_id']
         bframe = self._frames['body_frame_id']
         for k in range(len(mo)):
-            stamp = self._stamp(float(mo.t[k]))
+            stamp = self._stamp(int(mo.sample_index[k]))
             ms = MotorState()
             ms.header = Header(stamp=stamp, frame_id=mframe)
             ms.sequence = int(mo.sequence[k])
@@ -377,7 +401,7 @@ class SimNode(Node):
         if t_end - self._last_progress_t >= 0.1 - 1e-9:
             self._last_progress_t = t_end
             sp = ScheduleProgress()
-            sp.header = Header(stamp=self._stamp(t_end), frame_id='')
+            sp.header = Header(stamp=self._stamp(c.first_sample_index + len(c)), frame_id='')
             sp.name = p.name
             sp.running = p.running
             sp.repeat = p.repeat
@@ -424,6 +448,8 @@ class SimNode(Node):
             msg = f'{msg}; accelerometer saturated in {sat} samples'
         if self.done.done():
             msg = 'finished'
+        elif not self._streaming:
+            level, msg = DiagnosticStatus.OK, f'waiting for {self._wait_subs} accel subscriber(s)'
         st.level = level
         st.message = msg
         prog = rig.progress()
@@ -443,7 +469,7 @@ class SimNode(Node):
         }
         st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
         arr = DiagnosticArray()
-        arr.header = Header(stamp=self._stamp(rig.time))
+        arr.header = Header(stamp=self._stamp(rig.sample_index))
         arr.status = [st]
         self._pub_diag.publish(arr)
 
