@@ -62,8 +62,9 @@ PARAMETERS = {
                     'replay: overrides the file\'s (0 = from the file)', (0.0, 1.0e6), True),
     'chunk_size': (100, I, '[samples] per published chunk (nidaqmx, replay; serial: set by '
                    'the firmware\'s frame size)', (1, 1024), True),
-    'axes': (['z'], SA, 'accelerometer axes in device channel order (subset of x, y, z), '
-             'e.g. [x, y, z] = channel 0 is X', None, True),
+    'axes': ('z', S, 'accelerometer axes in device channel order, letters of xyz (like the '
+             "simulator's sensor.axes), e.g. 'xyz' = channel 0 is X, 'z' = one channel", None,
+             True),
     'vibration_axis': ('z', S, 'axis aligned with the vibration (beam: z, ring: x)', None, False),
     'accel_range_g': (6.0, D, '[g] MMA7361L g-Select range: 1.5 (800 mV/g) or 6 (206 mV/g); '
                       'readings at or beyond it count as saturated', (1.5, 6.0), False),
@@ -161,6 +162,7 @@ class DaqNode(LifecycleNode):
         self._motor_seq = 0
         self._device_state = 'closed'
         self._last_error = ''
+        self._rate = 0.0
         self._reset_counters()
         errors = self._validate(self._values())
         if errors:
@@ -193,7 +195,7 @@ class DaqNode(LifecycleNode):
         if v['backend'] == 'nidaqmx':
             if v['sample_rate'] <= 0:
                 errors.append('sample_rate=0 is invalid for backend nidaqmx: allowed > 0 Hz')
-            if len(v['daqmx.ai_channels']) != len(v['axes']):
+            if len(v['daqmx.ai_channels']) != len(tuple(v['axes'])):
                 errors.append(f"daqmx.ai_channels={list(v['daqmx.ai_channels'])} is invalid: "
                               f"one channel per axis of axes={list(v['axes'])}")
         if v['backend'] == 'replay' and not v['replay.file']:
@@ -246,7 +248,7 @@ class DaqNode(LifecycleNode):
         for a in AXES:
             sens = v[f'{a}.sensitivity'] or MMA7361L_SENSITIVITY.get(rng, 0.206)
             cal[a] = AxisCalibration(float(v[f'{a}.zero_g_offset']), float(sens))
-        return ConversionConfig(axes=tuple(v['axes']), calibration=cal,
+        return ConversionConfig(axes=tuple(v['axes']), calibration=cal,  # 'xz' -> ('x', 'z')
                                 vibration_axis=v['vibration_axis'], accel_range_g=rng,
                                 adc_min=float(v['adc_min']), adc_max=float(v['adc_max']))
 
@@ -279,6 +281,11 @@ class DaqNode(LifecycleNode):
         try:
             device = make_device(v['backend'], **self._device_kwargs(v))
             device.open()
+            missing = [a for a in v['axes'] if a not in device.channel_axes]
+            if missing:
+                device.close()
+                raise DeviceError(f"axes={v['axes']!r} is invalid for {device.describe()}: it "
+                                  f'has no {missing} channel (it has {list(device.channel_axes)})')
         except DeviceError as exc:
             self._last_error = str(exc)
             self.get_logger().error(f'configure failed: {exc}')
@@ -474,7 +481,7 @@ class DaqNode(LifecycleNode):
             sat = self._period['saturated']
             self._period = dict(samples=0, saturated=0, corrupt=0, dropped=0)
             v = self._values()
-            expected = v['sample_rate'] or getattr(self, '_rate', 0.0)
+            expected = v['sample_rate'] or self._rate
             if v['backend'] == 'replay':
                 expected = expected * v['replay.rate'] if v['replay.rate'] > 0 else 0.0
             dev = self.device
@@ -500,6 +507,10 @@ class DaqNode(LifecycleNode):
                     problems.append(f'{d_dropped} dropped frames')
                 if sat:
                     problems.append(f'{sat} saturated samples')
+                bad_rate = getattr(dev, 'last_mismatched_rate', None)
+                if bad_rate is not None and d_dropped:
+                    problems.append(f"device sends {bad_rate:g} Hz but sample_rate is "
+                                    f"{v['sample_rate']:g} Hz: frames rejected")
                 if expected > 0 and abs(achieved - expected) > 0.1 * expected:
                     problems.append(f'rate {achieved:.0f} Hz, expected {expected:.0f} Hz')
                 st.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK

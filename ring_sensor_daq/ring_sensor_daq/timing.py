@@ -9,7 +9,8 @@ its last sample. :class:`Timeline` maps both:
   limited slew (at most ``max_step`` [s] per chunk downwards, ``drift`` [s/s] upwards,
   which covers crystal drift of 200 ppm), so consecutive stamps agree with the sample
   clock to within ``max_step``. Stamps never go backwards.
-* **first_sample_index** published = device index + a base. When the device restarts
+* **first_sample_index** published = device index + a base (0 until the first
+  re-anchor, so it is the device's own counter). When the device restarts
   its counters (index goes backwards) or is re-opened, the mapping is re-anchored: the
   offset is re-estimated and the index continues after the last published one, jumping
   forward by the time that passed, so consumers see a gap of the right length, never an
@@ -63,7 +64,8 @@ class Timeline:
                 stamp = max(stamp, self._last_end)
                 gap = max(0, int(round((stamp - self._last_end) * rate)))
                 self.offset = stamp - device_index / rate
-            self._base = self._pub_next + gap - device_index
+            # first anchor: publish the device's own counter; later ones continue after it
+            self._base = 0 if self._last_end is None else self._pub_next + gap - device_index
             self._rate = rate
         else:
             gap = device_index - self._dev_next

@@ -23,11 +23,12 @@ from ring_sensor_msgs.msg import AccelChunk, MotorState  # noqa: E402
 
 from ring_sensor_conftest import spin_until  # noqa: E402
 from ring_sensor_daq.conversion import STANDARD_GRAVITY  # noqa: E402
+from ring_sensor_daq.emulator import sine_accel  # noqa: E402
 
 pytestmark = pytest.mark.ros
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-from test_serial_pty import Emulator  # noqa: E402
+from test_serial_pty import AMPLITUDE, FREQUENCY, LSB_SI, Emulator  # noqa: E402
 
 RATE = 2000.0
 SENS6 = 0.206          # MMA7361L V/g at 6 g (data sheet)
@@ -202,8 +203,29 @@ def test_configure_fails_clearly_without_device(ros_process, rclpy_node, tmp_pat
     assert missing in c.last_diag().message
 
 
+def test_nidaqmx_without_driver_fails_configure_naming_it(ros_process, rclpy_node):
+    nidaqmx = pytest.importorskip('nidaqmx')
+    try:
+        nidaqmx.system.System.local().devices.device_names
+        pytest.skip('an NI-DAQmx driver is installed here')
+    except nidaqmx.errors.DaqNotFoundError:
+        pass
+    ns = '/ni'
+    ros_process('ring_sensor_daq', 'daq_node', ros_args=[
+        '-r', f'__ns:={ns}', '-p', 'backend:=nidaqmx', '-p', 'axes:=xyz',
+        '-p', 'daqmx.ai_channels:=[ai0, ai1, ai2]', '-p', 'sample_rate:=10000.0',
+        '-p', 'daqmx.ao_channel:=ao0', '-p', 'diagnostics_period:=0.2'])
+    c = Client(rclpy_node, ns)
+    assert not c.transition(Transition.TRANSITION_CONFIGURE)
+    assert c.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert spin_until(rclpy_node, lambda: c.last_diag() is not None and
+                      'NI-DAQmx driver' in c.last_diag().message, 5)
+    assert c.last_diag().level == DiagnosticStatus.ERROR
+
+
 def test_serial_device_loss_is_diagnosed_and_recovered(ros_process, rclpy_node, tmp_path):
-    emu = Emulator(tmp_path, '--axes', 'z', '--duration', '60', '--unplug-for', '1.5')
+    emu = Emulator(tmp_path, '--axes', 'z', '--duration', '60', '--unplug-for', '1.5',
+                   '--bad-crc-rate', '0.03', '--garbage-rate', '0.05', '--seed', '3')
     ns = '/sr'
     try:
         proc = ros_process('ring_sensor_daq', 'daq_node', ros_args=[
@@ -217,6 +239,14 @@ def test_serial_device_loss_is_diagnosed_and_recovered(ros_process, rclpy_node, 
         assert spin_until(rclpy_node, lambda: len(c.accel) > 20, 10)
         assert spin_until(rclpy_node, lambda: c.last_diag() is not None and
                           c.last_diag().level != DiagnosticStatus.ERROR, 5)
+        # corrupt frames are counted and diagnosed, never published: every sample before
+        # the unplug is the emulator's sine (device index = published index until then)
+        assert spin_until(rclpy_node, lambda: any(
+            'corrupt' in st.message for _, st in c.diag), 5)
+        for m in list(c.accel):
+            k = np.arange(m.first_sample_index, m.first_sample_index + len(m.z))
+            truth = sine_accel(k, 5000.0, ('z',), AMPLITUDE, FREQUENCY)[:, 0]
+            assert np.max(np.abs(np.asarray(m.z) - truth)) <= 0.5 * LSB_SI + 1e-4
         os.kill(emu.proc.pid, signal.SIGUSR1)              # unplug for 1.5 s
         assert spin_until(rclpy_node, lambda: any(
             st.level == DiagnosticStatus.ERROR and 'lost' in st.message for _, st in c.diag), 8)

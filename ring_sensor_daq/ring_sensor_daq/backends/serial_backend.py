@@ -39,6 +39,7 @@ class SerialDevice(Device):
         self._last_data = time.monotonic()
         self.parser = FrameParser(expected_channels=len(self.channel_axes))
         self.rate_mismatch = 0
+        self.last_mismatched_rate = None
         self._ser = None
         self._pending = []
 
@@ -101,6 +102,7 @@ class SerialDevice(Device):
         if self.sample_rate:
             if abs(rate - self.sample_rate) > self.rate_tolerance * self.sample_rate:
                 self.rate_mismatch += 1
+                self.last_mismatched_rate = rate
                 return None
         self.stats.samples_received += frame.n_samples
         return DeviceChunk(samples=frame.volts(), first_sample_index=frame.first_sample_index,
