@@ -55,6 +55,9 @@ RELIABLE_10 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 RELIABLE_50 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                          reliability=ReliabilityPolicy.RELIABLE)
 
+#: reliable writer history in fast mode (samples of each topic kept until acknowledged)
+FAST_MODE_DEPTH = 2000
+
 _TYPES = {'float': ParameterType.PARAMETER_DOUBLE, 'int': ParameterType.PARAMETER_INTEGER,
           'bool': ParameterType.PARAMETER_BOOL, 'str': ParameterType.PARAMETER_STRING}
 
@@ -111,13 +114,14 @@ class SimNode(Node):
         for name in self.frames:
             self._frames[name] = self.get_parameter(name).value
 
-        self._pub_accel = self.create_publisher(AccelChunk, 'accel', ACCEL_QOS)
+        self._pub_accel = self.create_publisher(AccelChunk, 'accel', self.data_qos(ACCEL_QOS))
         self._pub_motor = self.create_publisher(MotorState, 'motor_state', qos_profile_sensor_data)
-        self._pub_truth = self.create_publisher(GroundTruth, 'ground_truth', RELIABLE_50)
+        self._pub_truth = self.create_publisher(GroundTruth, 'ground_truth',
+                                                self.data_qos(RELIABLE_50))
         self._pub_progress = self.create_publisher(ScheduleProgress, 'schedule_progress',
-                                                   RELIABLE_10)
+                                                   self.data_qos(RELIABLE_10))
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_10)
-        self._pub_clock = (self.create_publisher(Clock, '/clock', RELIABLE_10)
+        self._pub_clock = (self.create_publisher(Clock, '/clock', self.data_qos(RELIABLE_10))
                            if self._mode == 'fast' else None)
         self._extra_publishers()
 
@@ -153,6 +157,14 @@ class SimNode(Node):
             f'{self.kind} rig: {fs:g} Hz, {self._rig.chunk_size} samples/chunk, state '
             f'{self._rig.state_rate:g} Hz, clock_mode {self._mode}, duration '
             f'{self._duration:g} s, preset {preset or "-"}; {self._rig.configuration}')
+
+    def data_qos(self, qos: QoSProfile) -> QoSProfile:
+        """Reliable data QoS: the contract's depth in real time; in fast mode a history of
+        FAST_MODE_DEPTH, so a reliable reader that lags a burst (a busy CPU) loses nothing."""
+        if self._mode != 'fast':
+            return qos
+        return QoSProfile(history=qos.history, depth=max(qos.depth, FAST_MODE_DEPTH),
+                          reliability=qos.reliability, durability=qos.durability)
 
     # ------------------------------------------------------------ parameters
     def _declare(self):

@@ -35,7 +35,8 @@ class RingNode(SimNode):
         super().__init__(self.default_name, **kwargs)
 
     def _extra_publishers(self):
-        self._pub_wrench = self.create_publisher(WrenchStamped, 'handgrip/wrench', RELIABLE_50)
+        self._pub_wrench = self.create_publisher(WrenchStamped, 'handgrip/wrench',
+                                                 self.data_qos(RELIABLE_50))
 
     def _extra_reliable(self):
         return [self._pub_wrench]

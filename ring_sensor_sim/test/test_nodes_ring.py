@@ -1,0 +1,99 @@
+"""ring_node as real processes: two rings side by side in namespaces, the grip preset,
+the handgrip wrench, duration mode. Expected values from the model (RingParams)."""
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import WrenchStamped
+
+from ring_sensor_msgs.msg import AccelChunk, GroundTruth, MotorState
+from ring_sensor_msgs.srv import LoadSchedule
+from ring_sensor_sim.model import RingParams
+
+from nodes_helpers import BEST_EFFORT, RELIABLE, Recorder, call, spin_for, stamp_s, wait_for
+
+
+def _grip_nfl(t):
+    """The ring_grip preset as documented: 0 -> 1 over 4 s, hold 2 s, 1 -> 0 over 4 s."""
+    return np.interp(t, [0.0, 4.0, 6.0, 10.0], [0.0, 1.0, 1.0, 0.0])
+
+
+def test_two_rings_grip_preset_no_cross_talk(ros_process, rclpy_node):
+    rings = {'left': 0.75, 'right': 1.0}
+    rec = {}
+    for ns in rings:
+        # subscribe before the nodes exist; accel last (the nodes wait for it)
+        rec[ns] = {
+            'wrench': Recorder(rclpy_node, WrenchStamped, f'/{ns}/handgrip/wrench', RELIABLE),
+            'truth': Recorder(rclpy_node, GroundTruth, f'/{ns}/ground_truth', RELIABLE),
+            'motor': Recorder(rclpy_node, MotorState, f'/{ns}/motor_state', BEST_EFFORT),
+            'accel': Recorder(rclpy_node, AccelChunk, f'/{ns}/accel', RELIABLE),
+        }
+    procs = {ns: ros_process('ring_sensor_sim', 'ring_node', ros_args=[
+        '-r', f'__ns:=/{ns}', '-p', f'voltage:={v}', '-p', 'preset:=ring_grip',
+        '-p', 'clock_mode:=fast', '-p', 'duration:=10.0', '-p', 'max_real_time_factor:=5.0',
+        '-p', 'wait_for_subscribers:=1']) for ns, v in rings.items()}
+    wait_for(rclpy_node, lambda: not any(p.alive() for p in procs.values()), 60.0,
+             'both ring_nodes to exit after duration')
+    spin_for(rclpy_node, 0.3)
+    ring = RingParams()
+    for ns, volts in rings.items():
+        assert procs[ns].proc.returncode == 0, procs[ns].output()
+        r = rec[ns]
+        chunks = r['accel'].msgs
+        assert len(chunks) == 200      # 10 s at 20 chunks/s, from sample 0
+        assert [c.sequence for c in chunks] == list(range(200))
+        assert all(c.vibration_axis == AccelChunk.AXIS_X and len(c.x) == 500 for c in chunks)
+        assert chunks[0].header.frame_id == f'{ns}/ring_accel'
+        # motor_state of this ring only: its own supply voltage
+        assert len(r['motor']) > 100
+        assert all(m.voltage == volts for m in r['motor'].msgs)
+        assert all(m.header.frame_id == f'{ns}/ring_motor' for m in r['motor'].msgs)
+        # the handgrip follows the grip: F = full-scale force x NFL
+        w = r['wrench'].msgs
+        assert len(w) == 1000            # 100 Hz for 10 s: none lost
+        t = np.array([stamp_s(m.header.stamp) for m in w])
+        f = np.array([m.wrench.force.z for m in w])
+        assert np.allclose(f, ring.full_scale_force * _grip_nfl(t), atol=1e-9)
+        assert f.max() == pytest.approx(ring.full_scale_force)
+        assert all(m.header.frame_id == f'{ns}/handgrip' for m in w)
+        assert all(m.wrench.force.x == 0.0 and m.wrench.torque.z == 0.0 for m in w)
+        assert len(r['truth']) == 1000
+        # ground truth: Figure 5 mapping of the model
+        for g in r['truth'].msgs[::37]:
+            nfl = g.normalized_force_level
+            assert nfl == pytest.approx(_grip_nfl(stamp_s(g.header.stamp)), abs=1e-9)
+            assert g.stiffness == pytest.approx(ring.stiffness(nfl), rel=1e-9)
+            assert g.skin_stiffness == pytest.approx(ring.skin_stiffness(nfl), rel=1e-9)
+            assert g.muscle_stiffness == pytest.approx(ring.muscle_stiffness(nfl), rel=1e-9)
+            assert g.damping == pytest.approx(ring.skin_damping(nfl), rel=1e-9)
+            assert g.system_mass == pytest.approx(ring.system_mass, rel=1e-12)
+            assert g.grip_force == pytest.approx(ring.grip_force(nfl), rel=1e-9, abs=1e-12)
+
+
+def test_ring_schedule_validation(ros_process, rclpy_node):
+    """Stiffness outside the finger's range and stiffness + NFL together are rejected."""
+    proc = ros_process('ring_sensor_sim', 'ring_node', ros_args=['-p', 'clock_mode:=fast',
+                                                                 '-p', 'max_real_time_factor:=2.0'])
+    truth = Recorder(rclpy_node, GroundTruth, '/ground_truth', RELIABLE)
+    wait_for(rclpy_node, lambda: len(truth) > 0, 30.0, 'ground_truth')
+    ring = RingParams()
+    k_max = ring.stiffness(1.0)
+    r = call(rclpy_node, LoadSchedule, '/ring_node/load_schedule', LoadSchedule.Request(
+        times=[0.0, 1.0], stiffness=[100.0, 2.0 * k_max]))
+    assert not r.success and 'stiffness' in r.message
+    r = call(rclpy_node, LoadSchedule, '/ring_node/load_schedule', LoadSchedule.Request(
+        times=[0.0], stiffness=[100.0], normalized_force_level=[0.5]))
+    assert not r.success and 'not both' in r.message
+    k = ring.stiffness(0.25)
+    r = call(rclpy_node, LoadSchedule, '/ring_node/load_schedule', LoadSchedule.Request(
+        times=[0.0], stiffness=[k], hold_last=1.0, start=True))
+    assert r.success, r.message
+    wait_for(rclpy_node, lambda: truth.msgs[-1].stiffness == pytest.approx(k), 10.0,
+             'the stiffness schedule')
+    g = truth.msgs[-1]
+    assert g.normalized_force_level == pytest.approx(0.25)
+    assert g.grip_force == pytest.approx(0.25 * ring.full_scale_force)
+    assert not math.isnan(g.skin_stiffness)
+    assert proc.alive(), proc.output()
