@@ -38,6 +38,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy,
                        qos_profile_sensor_data)
 from ring_sensor_msgs.msg import AccelChunk, MotorState
+from ring_sensor_sim.model import presets as _presets
 
 from .conversion import (AXES, AxisCalibration, ConversionConfig, ConversionError, Converter,
                          MMA7361L_SENSITIVITY, MMA7361L_ZERO_G)
@@ -107,6 +108,36 @@ PARAMETERS = {
                          '= none)', None, True),
     'daqmx.buffer_seconds': (1.0, D, '[s] nidaqmx: input buffer length', (0.01, 60.0), True),
 }
+PARAMETERS['autostart'] = (False, B, 'configure and activate at start-up (retrying configure '
+                           'every reconnect.max_backoff until the device is there), for a rig '
+                           'without a lifecycle manager', None, True)
+
+# Rig description with the names shared by the simulator and the estimator
+# (docs/architecture.md): not used by the driver itself; declared so that one parameter
+# file configures source and estimator, and estimator_node (source_node:=<this node>)
+# follows them. Defaults: the model library's ring experiment 1.
+_RIG = _presets.ring_experiment(1)
+_RIG_DESC = ' (rig description for the estimator; the driver does not use it)'
+PARAMETERS.update({
+    'off_balance_mass': (_RIG.off_balance_mass, D, '[kg] off-balance mass m of Eq. 9' + _RIG_DESC,
+                         (1e-6, 1.0), False),
+    'eccentricity': (_RIG.eccentricity, D, '[m] eccentricity l of Eq. 9' + _RIG_DESC,
+                     (1e-6, 0.1), False),
+    'system_mass': (0.0, D, '[kg] M of Eq. 9 without m; 0 = the body model' + _RIG_DESC,
+                    (0.0, 100.0), False),
+    'motor.back_emf_constant': (_RIG.motor.back_emf_constant, D, '[V s/rad] Kb' + _RIG_DESC,
+                                (0.0, 1.0), False),
+    'motor.torque_constant': (_RIG.motor.torque_constant, D, '[N m/A] Kt' + _RIG_DESC,
+                              (0.0, 1.0), False),
+    'motor.viscous_friction': (_RIG.motor.viscous_friction, D, '[N m s/rad] nu' + _RIG_DESC,
+                               (0.0, 1.0), False),
+    'motor.resistance': (_RIG.motor.resistance, D, '[ohm] R' + _RIG_DESC, (1e-3, 1e6), False),
+    'motor.rotor_inertia': (_RIG.motor.rotor_inertia, D, '[kg m^2] J' + _RIG_DESC,
+                            (1e-15, 1.0), False),
+    'full_scale_force': (_RIG.ring.full_scale_force, D, '[N] grip force at normalized force '
+                         'level 1' + _RIG_DESC, (1e-3, 1e4), False),
+})
+
 for _axis in AXES:
     PARAMETERS[f'{_axis}.zero_g_offset'] = (
         MMA7361L_ZERO_G, D, f'[V] {_axis} axis output at 0 g (data sheet: Vdd/2)',
@@ -172,6 +203,20 @@ class DaqNode(LifecycleNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._diag_last = time.monotonic()
         self.diag_timer = self.create_timer(self._p('diagnostics_period'), self._publish_diagnostics)
+        self.autostart_timer = None
+        if self._p('autostart'):
+            self.autostart_timer = self.create_timer(self._p('reconnect.max_backoff'),
+                                                     self._autostart)
+            self._autostart()
+
+    def _autostart(self):
+        if self._state == 'unconfigured':
+            self.trigger_configure()
+        if self._state == 'inactive':
+            self.trigger_activate()
+        if self._state in ('active', 'finalized') and self.autostart_timer is not None:
+            self.destroy_timer(self.autostart_timer)
+            self.autostart_timer = None
 
     # ------------------------------------------------------------------ parameters
     def _p(self, name):

@@ -279,3 +279,22 @@ def test_serial_device_loss_is_diagnosed_and_recovered(ros_process, rclpy_node, 
     stats = emu.summary()
     # the motor voltage was sent at activation and again after the re-plug
     assert stats['commands'].count(1.2) >= 1
+
+
+def test_autostart_waits_for_the_device_then_publishes(ros_process, rclpy_node, tmp_path):
+    ns = '/as'
+    link = str(tmp_path / 'ttyRING0')          # the emulator creates it later
+    proc = ros_process('ring_sensor_daq', 'daq_node', ros_args=[
+        '-r', f'__ns:={ns}', '-p', 'backend:=serial', '-p', f'port:={link}',
+        '-p', 'sample_rate:=5000.0', '-p', 'autostart:=true',
+        '-p', 'reconnect.max_backoff:=0.5', '-p', 'diagnostics_period:=0.2'])
+    c = Client(rclpy_node, ns)
+    assert spin_until(rclpy_node, lambda: c.last_diag() is not None and
+                      c.last_diag().level == DiagnosticStatus.ERROR, 10)
+    assert c.state() == State.PRIMARY_STATE_UNCONFIGURED
+    emu = Emulator(tmp_path, '--axes', 'z', '--duration', '30')
+    try:
+        assert spin_until(rclpy_node, lambda: len(c.accel) > 10, 15), proc.output()
+        assert c.state() == State.PRIMARY_STATE_ACTIVE
+    finally:
+        emu.stop()
