@@ -259,7 +259,12 @@ def segments(rec, min_duration=0.5):
 
 
 def spectral_config(w_max, w_min=2 * math.pi * 10.0, **kw):
+    """Spectral settings for offline analysis. ``harmonic_order=1``: the strongest line in
+    [w_min, w_max] is the motor fundamental (the eccentric mass forces at 1x the speed;
+    clipping harmonics are weaker). The estimator's sub-harmonic search (order 4) can
+    pick a line ~45 dB below the fundamental at f/2 on the ring recordings, so it is off."""
     from ring_sensor_estimator.core.spectral import SpectralConfig
+    kw.setdefault('harmonic_order', 1)
     return SpectralConfig(w_min=float(w_min), w_max=float(w_max), **kw)
 
 

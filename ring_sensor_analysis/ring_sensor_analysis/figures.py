@@ -512,7 +512,7 @@ def fig_beam_displacement(ctx, exp, fig_id):
     fig, ax = plt.subplots(figsize=(6.8, 4.2))
     cmap = plt.get_cmap('viridis')
     for k, s in enumerate(segs):
-        tr = analysis.tone_track(rec.accel, s.t_start, s.t_end, 0.1, w_max, hop=0.1, w_min=40.0)
+        tr = analysis.tone_track(rec.accel, s.t_start, s.t_end, 0.1, w_max, hop=0.2, w_min=40.0)
         ax.plot(tr['t'] - s.t_start, tr['amplitude'] / tr['frequency'] ** 2 * 1e3, '-',
                 color=cmap(k / max(len(segs) - 1, 1)), lw=1, label=f'{s.stiffness:.0f} N/m')
     ax.set_yscale('log')
@@ -579,7 +579,7 @@ def fig_beam_traces(ctx, exp, fig_id):
     a = rec.accel
     for ax, s in zip(axes.ravel(), segs):
         sel = (a.t >= s.t_start) & (a.t < s.t_end)
-        t, y = _envelope(a.t[sel] - s.t_start, a.a[sel] / G, 600)
+        t, y = _envelope(a.t[sel] - s.t_start, a.a[sel] / G, 300)
         ax.plot(t, y, lw=0.5, color='C0')
         if a.range > 0:
             for sgn in (1, -1):
@@ -748,6 +748,7 @@ def fig_ring_compare(ctx, exp, fig_id):
             label='model: 2 s spin-up at each NFL (simulation)')
     ax.plot(tr['frequency'], tr['muscle'], '.', ms=3, color='C0',
             label=f'{_label_sim(rec)}: accelerometer frequency')
+    ax.legend(loc='upper left')
     ax.set_xlabel('motor frequency [rad/s]')
     _rpm_axis(ax, 'x').set_xlabel('[rpm]')
     ax.set_ylabel('muscle stiffness [N/m] (Figure 5 mapping of NFL)')
@@ -843,6 +844,28 @@ def fig_optimization(ctx):
                                        n_linear=int(np.count_nonzero(res.linear)),
                                        elapsed_s=res.elapsed, min_correlation=res.min_correlation,
                                        pareto=[res.design(i) for i in res.pareto])
+    # The thesis's 2.5 mm is not on the Table 7 grid (1-3 mm in 6 steps = 0.4 mm spacing),
+    # and it reports 200 combinations: 8 x 5 x 5 with eccentricity 1:0.5:3 mm contains
+    # 2.5 mm and gives 200. Run that grid too and locate the thesis's index 20 on it.
+    # (energy balance where it is exact, ODE where several speeds are stable: same optimum
+    # as the all-ODE run on the 240 grid, 1000x faster)
+    g200 = studies.optimize(eccentricities=np.linspace(1.0e-3, 3.0e-3, 5), method='hybrid')
+    ctx.tick()
+    b200 = g200.design(g200.best)
+    Va = np.unique(g200.voltage)
+    ma = np.unique(g200.off_balance_mass)
+    la = np.unique(g200.eccentricity)
+    iv = int(np.argmin(abs(Va - b200['voltage'])))
+    im = int(np.argmin(abs(ma - b200['off_balance_mass'])))
+    il = int(np.argmin(abs(la - b200['eccentricity'])))
+    # 1-based (MATLAB) index with loops voltage (outer), eccentricity, off-balance load (inner)
+    idx_vlm = 1 + iv * la.size * ma.size + il * ma.size + im
+    iv8, il8, im8 = 0, int(np.argmin(abs(la - 2.5e-3))), int(np.argmin(abs(ma - 2.0e-3)))
+    ctx.results['grid200'] = dict(best=b200, n_designs=int(g200.n_designs),
+                                  n_linear=int(np.count_nonzero(g200.linear)),
+                                  index_v_l_m_1based=int(idx_vlm),
+                                  table8_index_v_l_m_1based=int(1 + iv8 * la.size * ma.size
+                                                                + il8 * ma.size + im8))
     # the thesis's design evaluated the same way, for the report
     thesis_design = studies.evaluate_designs([0.5], [2.0e-3], [2.5e-3])
     met = studies.linearity_metrics(thesis_design['stiffness'], thesis_design['speed'],
