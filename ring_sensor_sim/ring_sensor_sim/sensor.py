@@ -238,7 +238,12 @@ class SensorModel:
             if prev is not None and design is not None and prev[0] == design[0]:
                 filters[axis] = prev
             elif design is not None:
-                filters[axis] = (design[0], design[1], np.zeros((design[1].shape[0], 2)))
+                sos = design[1]
+                fc = design[0][0]
+                imp = np.zeros(max(1000, int(40 * self._fs / fc)))
+                imp[0] = 1.0
+                gain = float(np.sum(signal.sosfilt(sos, imp) ** 2))   # noise gain sum h^2
+                filters[axis] = (design[0], sos, np.zeros((sos.shape[0], 2)), gain)
         self._filters = filters
         self._config = config
 
@@ -250,24 +255,36 @@ class SensorModel:
         sos = signal.butter(int(config.filter_order), fc, btype='low', fs=self._fs, output='sos')
         return ((fc, int(config.filter_order)), sos)
 
-    def noise_std(self, axis: str) -> float:
-        """[m/s^2] standard deviation of the white noise added per sample before the
-        low-pass (density * sqrt(fs / 2)); without a filter, density * sqrt(ENBW) with
-        the analog filter's noise bandwidth (pi/2 fc, 1st order; 1.11 fc, 2nd order)."""
+    def output_noise_rms(self, axis: str) -> float:
+        """[m/s^2] rms noise of the sampled output: density * sqrt(ENBW) with the analog
+        filter's equivalent noise bandwidth (pi/2 fc, 1st order; pi/(2 n sin(pi/2n)) fc =
+        1.11 fc, 2nd-order Butterworth). Sampling without an anti-alias filter folds the
+        noise above Nyquist back, so the samples keep the analog variance. No filter:
+        the band is fs/2."""
         c = self._config
         if not c.enabled or c.noise_density == 0:
             return 0.0
-        if axis in self._filters:
-            return c.noise_density * math.sqrt(self._fs / 2.0)
         fc = c.bandwidth(axis)
-        enbw = self._fs / 2.0 if fc <= 0 else min(
-            self._fs / 2.0, (math.pi / 2.0 if c.filter_order == 1 else 1.11) * fc)
+        if fc <= 0:
+            return c.noise_density * math.sqrt(self._fs / 2.0)
+        n = c.filter_order
+        enbw = math.pi / (2 * n * math.sin(math.pi / (2 * n))) * fc
         return c.noise_density * math.sqrt(enbw)
+
+    def noise_std(self, axis: str) -> float:
+        """[m/s^2] standard deviation of the white noise added per sample before the
+        digital low-pass, scaled by the filter's noise gain (sum of h[k]^2) so the output
+        rms is :meth:`output_noise_rms`."""
+        rms = self.output_noise_rms(axis)
+        f = self._filters.get(axis)
+        if rms == 0 or f is None:
+            return rms
+        return rms / math.sqrt(f[3])
 
     def reset(self):
         """Filters at rest, strobe without a reading; the noise sequence continues."""
-        for axis, (d, sos, _) in list(self._filters.items()):
-            self._filters[axis] = (d, sos, np.zeros((sos.shape[0], 2)))
+        for axis, (d, sos, _, gain) in list(self._filters.items()):
+            self._filters[axis] = (d, sos, np.zeros((sos.shape[0], 2)), gain)
         self._strobe_value = math.nan
 
     # ---------------------------------------------------------------- accelerometer
@@ -294,7 +311,7 @@ class SensorModel:
             f = self._filters.get(axis)
             if f is not None and n:
                 s, zf = signal.sosfilt(f[1], s, zi=f[2])
-                self._filters[axis] = (f[0], f[1], zf)
+                self._filters[axis] = (f[0], f[1], zf, f[3])
             # sensor range: the output saturates
             sat |= np.abs(s) >= rng
             s = np.clip(s, -rng, rng)
