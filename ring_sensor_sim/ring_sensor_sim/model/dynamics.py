@@ -46,39 +46,72 @@ TWO_PI = 2.0 * math.pi
 def _accel(x, v, th, om, K, C, V, m, l, M, gain, bdamp, J):
     """Accelerations (x'', theta'') and torque of Eq. 9."""
     tau = V * gain - bdamp * om
-    inertia = m * l * l + J
+    inv_i = 1.0 / (m * l * l + J)
+    ml = m * l
     s = math.sin(th)
     c = math.cos(th)
-    mls = m * l * s
-    den = m + M - mls * mls / inertia
-    ax = (mls / inertia * tau + m * l * om * om * c - K * x - C * v) / den
-    al = (tau + mls * ax) / inertia
+    mls = ml * s
+    q = mls * inv_i
+    ax = (q * tau + ml * om * om * c - K * x - C * v) / (m + M - mls * q)
+    al = (tau + mls * ax) * inv_i
     return ax, al, tau
 
 
 @njit(cache=True, inline='always')
+def _accel_sc(x, v, s, c, om, K, C, V, m, l, M, gain, bdamp, J):
+    """:func:`_accel` with sin(theta), cos(theta) given."""
+    tau = V * gain - bdamp * om
+    inv_i = 1.0 / (m * l * l + J)
+    ml = m * l
+    mls = ml * s
+    q = mls * inv_i
+    ax = (q * tau + ml * om * om * c - K * x - C * v) / (m + M - mls * q)
+    al = (tau + mls * ax) * inv_i
+    return ax, al
+
+
+@njit(cache=True, inline='always')
+def _rotate(s, c, d):
+    """(sin(th + d), cos(th + d)) from (sin th, cos th): Taylor sin/cos of a small d
+    (|d| < 0.25 rad: truncation < 1e-14), math.sin/cos otherwise."""
+    if abs(d) < 0.25:
+        d2 = d * d
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))))
+        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))))
+    else:
+        sd = math.sin(d)
+        cd = math.cos(d)
+    return s * cd + c * sd, c * cd - s * sd
+
+
+@njit(cache=True, inline='always')
 def _rk4(x, v, th, om, h, K0, C0, V0, K1, C1, V1, m, l, M, gain, bdamp, J):
-    """One RK4 step; K, C, V vary linearly from (K0, C0, V0) to (K1, C1, V1)."""
+    """One RK4 step; K, C, V vary linearly from (K0, C0, V0) to (K1, C1, V1).
+
+    sin/cos are evaluated once per step; the stage angles th + d are reached by
+    rotating (sin th, cos th) by the small d (see :func:`_rotate`)."""
     Km = 0.5 * (K0 + K1)
     Cm = 0.5 * (C0 + C1)
     Vm = 0.5 * (V0 + V1)
-    a1, b1, _ = _accel(x, v, th, om, K0, C0, V0, m, l, M, gain, bdamp, J)
+    s1 = math.sin(th)
+    c1 = math.cos(th)
+    a1, b1 = _accel_sc(x, v, s1, c1, om, K0, C0, V0, m, l, M, gain, bdamp, J)
     hh = 0.5 * h
     x2 = x + hh * v
     v2 = v + hh * a1
-    t2 = th + hh * om
     o2 = om + hh * b1
-    a2, b2, _ = _accel(x2, v2, t2, o2, Km, Cm, Vm, m, l, M, gain, bdamp, J)
+    s2, c2 = _rotate(s1, c1, hh * om)
+    a2, b2 = _accel_sc(x2, v2, s2, c2, o2, Km, Cm, Vm, m, l, M, gain, bdamp, J)
     x3 = x + hh * v2
     v3 = v + hh * a2
-    t3 = th + hh * o2
     o3 = om + hh * b2
-    a3, b3, _ = _accel(x3, v3, t3, o3, Km, Cm, Vm, m, l, M, gain, bdamp, J)
+    s3, c3 = _rotate(s1, c1, hh * o2)
+    a3, b3 = _accel_sc(x3, v3, s3, c3, o3, Km, Cm, Vm, m, l, M, gain, bdamp, J)
     x4 = x + h * v3
     v4 = v + h * a3
-    t4 = th + h * o3
     o4 = om + h * b3
-    a4, b4, _ = _accel(x4, v4, t4, o4, K1, C1, V1, m, l, M, gain, bdamp, J)
+    s4, c4 = _rotate(s1, c1, h * o3)
+    a4, b4 = _accel_sc(x4, v4, s4, c4, o4, K1, C1, V1, m, l, M, gain, bdamp, J)
     h6 = h / 6.0
     xn = x + h6 * (v + 2.0 * v2 + 2.0 * v3 + v4)
     vn = v + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
