@@ -261,11 +261,29 @@ class EstimatorNode(Node):
 
     # ------------------------------------------------------------ source following
     def _sync_source(self):
+        """Read the source's shared parameters once (list first: GetParameters fails as a
+        whole if one name is not declared by the source)."""
         if self._source_synced or getattr(self, '_sync_future', None) is not None:
             return
         if not self._pclient.services_are_ready():
             return
-        self._sync_future = self._pclient.get_parameters(list(SHARED))
+        self._sync_future = self._pclient.list_parameters(list(SHARED), 1)
+        self._sync_future.add_done_callback(self._on_source_list)
+
+    def _on_source_list(self, fut):
+        try:
+            names = [n for n in fut.result().result.names if n in SHARED]
+        except Exception as e:  # noqa: BLE001 - retried on the next timer tick
+            self.get_logger().warning(f'listing parameters of {self._source} failed: {e}')
+            self._sync_future = None
+            return
+        if not names:
+            self.get_logger().warning(f'{self._source} declares none of {", ".join(SHARED)}')
+            self._source_synced = True
+            self._sync_timer.cancel()
+            return
+        self._sync_names = names
+        self._sync_future = self._pclient.get_parameters(names)
         self._sync_future.add_done_callback(self._on_source_params)
 
     def _on_source_params(self, fut):
@@ -276,7 +294,7 @@ class EstimatorNode(Node):
             self.get_logger().warning(f'reading parameters of {self._source} failed: {e}')
             return
         values = {}
-        for name, pv in zip(SHARED, res.values):
+        for name, pv in zip(self._sync_names, res.values):
             if pv.type != ParameterType.PARAMETER_NOT_SET:
                 values[name] = parameter_value_to_python(pv)
         self._apply_shared(values, 'startup sync')
@@ -304,10 +322,12 @@ class EstimatorNode(Node):
                 params.append(Parameter(name, Parameter.Type.DOUBLE, v))
         if not params:
             return
-        results = self.set_parameters(params)
-        for p, r in zip(params, results):
-            if not r.successful:
-                self.get_logger().error(f'{why}: {self._source} {p.name}={p.value!r} rejected: {r.reason}')
+        # atomically: one configuration change, one table build
+        r = self.set_parameters_atomically(params)
+        if not r.successful:
+            self.get_logger().error(f'{why}: {self._source} ' + ', '.join(
+                f'{p.name}={p.value!r}' for p in params) + f' rejected: {r.reason}')
+            return
         self.get_logger().info(f'{why}: following {self._source}: ' +
                                ', '.join(f'{p.name}={p.value!r}' for p in params))
 
@@ -349,7 +369,7 @@ class EstimatorNode(Node):
                          msg.angular_velocity_variance))
 
     def _work(self):
-        while self._running:
+        while self._running and rclpy.ok(context=self.context):
             with self._lock:
                 cfg = self._config_q.pop(0) if self._config_q else None
             if cfg is not None:
@@ -375,6 +395,8 @@ class EstimatorNode(Node):
                     for e in estimates:
                         self._publish(e, frame, t_rx)
             except Exception as e:  # noqa: BLE001 - keep the worker alive, report
+                if not rclpy.ok(context=self.context):
+                    return                       # shutting down: publishers are gone
                 self.get_logger().error(f'estimator worker: {type(e).__name__}: {e}',
                                         throttle_duration_sec=5.0)
 
@@ -499,7 +521,12 @@ def main(args=None):
             return code
         ex = MultiThreadedExecutor(num_threads=2)
         ex.add_node(node)
-        ex.spin()
+        try:
+            ex.spin()
+        except Exception:
+            if rclpy.ok():
+                raise
+            # SIGINT shut the context down while the executor waited: a normal exit
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
