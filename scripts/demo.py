@@ -101,7 +101,7 @@ def main():
     node.create_subscription(GroundTruth, 'ground_truth', truth.append, 100)
     node.create_subscription(StiffnessEstimate, 'estimate', estimates.append, 100)
     node.create_subscription(WrenchStamped, 'grip_force', forces.append, 100)
-    client = node.create_client(LoadPreset, 'load_preset')
+    client = node.create_client(LoadPreset, '/ring_node/load_preset')
     rc = 1
     try:
         deadline = time.monotonic() + 30
