@@ -67,10 +67,10 @@ def dop853_reference(c, T=2.0, w=0.2):
 
 def lsoda(c, rtol, T=2.0, w=0.2):
     p = pvec(c)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     sol = solve_ivp(eq9, (0.0, T), [0.0, 0.0, 0.0, 0.0], method='LSODA', rtol=rtol,
                     atol=rtol * 1e-3, t_eval=[T - w, T], args=(p,))
-    dt = time.perf_counter() - t0
+    dt = time.process_time() - t0
     th = sol.y[2]
     return (th[1] - th[0]) / w, dt
 
@@ -119,7 +119,8 @@ def main():
           f'hybrid vs ode {np.nanmax(np.abs(r_hyb.speed / r_ode.speed - 1)) * 100:.2f} %')
 
     # 2. per-solve vs LSODA -----------------------------------------------------
-    print(f'\n2. one ODE solve vs scipy LSODA at equal accuracy ({args.sample} solves of the same grid)')
+    print(f'\n2. one ODE solve vs scipy LSODA at equal accuracy ({args.sample} solves of the same grid;'
+          ' CPU time of one thread, both sides)')
     rng = np.random.default_rng(0)
     idx = rng.choice(r_ode.n_designs * r_ode.nfl.size, size=args.sample, replace=False)
     configs = []
@@ -137,11 +138,11 @@ def main():
     for label, kw in (('default (24 steps/rev, max 0.5 ms)', {}),
                       ('equal accuracy (12 steps/rev, max 1 ms)',
                        {'steps_per_revolution': 12, 'max_step': 1e-3})):
-        reps = 5
-        t0 = time.perf_counter()
-        for _ in range(reps):
+        dt = np.inf
+        for _ in range(5):
+            t0 = time.process_time()
             rr = spin_up_batch(configs=configs, parallel=False, **kw)
-        dt = (time.perf_counter() - t0) / reps / len(configs)
+            dt = min(dt, (time.process_time() - t0) / len(configs))
         err = np.max(np.abs(rr.settled_speed / ref - 1))
         ours[label] = (dt, err)
         line(f'ours {label}', f'{dt * 1e3:.3f} ms/solve', '', f'max error {err * 100:.4f} %')
