@@ -16,6 +16,9 @@
   <exec_depend>ring_sensor_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-serial</exec_depend>
+  <!-- replay of WAV files (scipy.io.wavfile) -->
+  <exec_depend>python3-scipy</exec_depend>
+  <!-- optional, only for backend nidaqmx: pip install nidaqmx==1.7.0 (and NI's driver) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -20,7 +20,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-    ] + share('launch', '*.launch.py') + share('config', '*.yaml') + share('doc', '*'),
+    ] + share('launch', '*.launch.py') + share('config', '*.yaml') + share('doc', '*')
+    + share(os.path.join('doc', 'firmware'), '*.ino'),
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='ring-sensor developers',

@@ -569,6 +569,8 @@ class DaqNode(LifecycleNode):
                           last_error=self._last_error)
             values.update(self._c)
             values.update(dc)
+            if self.streamer is not None and self.streamer.last_error.startswith('handler'):
+                values['reader_error'] = self.streamer.last_error
             st.values = [KeyValue(key=str(k), value=str(x)) for k, x in values.items()]
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()

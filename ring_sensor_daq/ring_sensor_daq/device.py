@@ -16,7 +16,6 @@ restarting anything.
 """
 
 import threading
-import time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, Optional, Tuple
 

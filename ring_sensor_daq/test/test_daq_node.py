@@ -25,7 +25,7 @@ from ring_sensor_conftest import spin_until  # noqa: E402
 from ring_sensor_daq.conversion import STANDARD_GRAVITY  # noqa: E402
 from ring_sensor_daq.emulator import sine_accel  # noqa: E402
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 from test_serial_pty import AMPLITUDE, FREQUENCY, LSB_SI, Emulator  # noqa: E402
@@ -210,11 +210,10 @@ def test_nidaqmx_without_driver_fails_configure_naming_it(ros_process, rclpy_nod
         pytest.skip('an NI-DAQmx driver is installed here')
     except nidaqmx.errors.DaqNotFoundError:
         pass
-    ns = '/ni'
+    ns = '/ring1'          # the shipped example parameter file (README bring-up)
+    params = os.path.join(os.path.dirname(HERE), 'config', 'usb6009_ring.yaml')
     ros_process('ring_sensor_daq', 'daq_node', ros_args=[
-        '-r', f'__ns:={ns}', '-p', 'backend:=nidaqmx', '-p', 'axes:=xyz',
-        '-p', 'daqmx.ai_channels:=[ai0, ai1, ai2]', '-p', 'sample_rate:=10000.0',
-        '-p', 'daqmx.ao_channel:=ao0', '-p', 'diagnostics_period:=0.2'])
+        '-r', f'__ns:={ns}', '--params-file', params, '-p', 'diagnostics_period:=0.2'])
     c = Client(rclpy_node, ns)
     assert not c.transition(Transition.TRANSITION_CONFIGURE)
     assert c.state() == State.PRIMARY_STATE_UNCONFIGURED

@@ -20,6 +20,7 @@ from ring_sensor_daq.device import Backoff, DeviceLost, DeviceStreamer
 from ring_sensor_daq.backends.serial_backend import SerialDevice
 from ring_sensor_daq.emulator import sine_accel
 
+pytestmark = pytest.mark.slow
 PKG_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RATE = 5000.0
 FRAME = 50

@@ -1,0 +1,26 @@
+# Ring rig: MMA7361L on an NI USB-6009 (RSE, X/Y/Z on ai0..ai2), motor on a bench supply
+# set by hand (no AO), ring 1 in namespace /ring1. One file for source and estimator:
+#   daq_node --ros-args -r __ns:=/ring1 --params-file usb6009_ring.yaml
+#   estimator_node --ros-args -r __ns:=/ring1 --params-file usb6009_ring.yaml \
+#       -p source_node:=/ring1/daq_node -p model:=ring
+/**:
+  ros__parameters:
+    voltage: 0.75               # [V] bench supply reading (thesis ring experiments)
+    off_balance_mass: 0.00101   # [kg] off-balance setting 2 (Table 3)
+    eccentricity: 0.00211       # [m]
+/ring1/daq_node:
+  ros__parameters:
+    backend: nidaqmx
+    daqmx.device: Dev1
+    daqmx.ai_channels: [ai0, ai1, ai2]
+    daqmx.terminal_config: RSE
+    axes: xyz
+    vibration_axis: x
+    sample_rate: 10000.0        # [Hz] per channel; 3 x 10 kS/s < 48 kS/s aggregate
+    chunk_size: 200
+    accel_range_g: 6.0          # GS pin high
+    adc_min: 0.0
+    adc_max: 3.3
+    accel_frame_id: ring1_accel
+    motor_voltage_max: 3.0
+    autostart: false
