@@ -77,7 +77,7 @@ def _plt():
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    plt.rcParams.update({'figure.dpi': 100, 'savefig.dpi': 120, 'axes.grid': True,
+    plt.rcParams.update({'figure.dpi': 100, 'savefig.dpi': 110, 'axes.grid': True,
                          'grid.alpha': 0.3, 'font.size': 9, 'legend.fontsize': 8,
                          'svg.fonttype': 'none'})
     return plt
@@ -465,7 +465,7 @@ def fig_beam_speed_time(ctx, exp, fig_id):
     w_max = 1.25 * MotorParams().free_speed(V)
     for k, s in enumerate(segs):
         tr = analysis.tone_track(rec.accel, s.t_start, min(s.t_start + 2.0, s.t_end), 0.1, w_max,
-                                 hop=0.05, w_min=40.0)
+                                 hop=0.1, w_min=40.0)
         c = cmap(k / max(len(segs) - 1, 1))
         ax.plot(tr['t'] - s.t_start, tr['frequency'], '.', color=c, ms=3)
     ax.plot([], [], 'k-', label='model ODE from rest (simulation)')
