@@ -313,7 +313,7 @@ def fig_motor(ctx):
                 label='thesis power peak 43 mW')
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc='upper center')
+    ax.legend(h1 + h2, l1 + l2, loc='lower center')
     ax.set_title(f"Fig. 12: torque and power vs speed at {r['voltage']:.1f} V\n"
                  f"(from the spin-up in the motor bag; ours: {nums[runs.index(r)]['max_torque'] * 1e3:.4f} N mm, "
                  f"{nums[runs.index(r)]['max_power'] * 1e3:.1f} mW)")
