@@ -877,6 +877,7 @@ def fig_optimization(ctx):
         max_speed_rpm=float(w[-1] * RPM),
         rpm_per_newton=float((w[-1] - w[j]) * RPM / ring.full_scale_force),
         g_force=float(np.ravel(met['g_force'])[0]),
+        tradeoff=float(np.ravel(met['slope'])[0] / np.ravel(met['g_force'])[0]),
         correlation=float(np.ravel(met['correlation'])[0]))
 
 

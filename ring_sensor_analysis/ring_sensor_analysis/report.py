@@ -201,11 +201,14 @@ def write(ctx, path, elapsed):
               f'{b["eccentricity"] * 1e3:g} mm', '',
               f'{opt["n_linear"]} of {opt["n_designs"]} designs pass the correlation >= '
               f'{opt["min_correlation"]} filter (the thesis says 200 combinations; Table 7 gives 240). '
-              'Same voltage and load (the grid\'s lowest voltage, largest load); the eccentricity '
-              'is one grid step (0.4 mm) further out. The thesis\'s own optimum fails its 0.96 '
-              f'filter (r = 0.952); in our model it has r = {td.get("correlation", float("nan")):.3f} '
-              'and a lower trade-off. The ranking of neighbours is sensitive to the '
-              'modelling choices (R, ring mass, "g-force" definition)')
+              'Same voltage and load (the grid\'s lowest voltage, largest load); our eccentricity '
+              'is the grid\'s largest, 3 mm (the thesis\'s 2.5 mm is not a point of this grid). '
+              'The thesis\'s own optimum fails its 0.96 filter (r = 0.952); in our model it has '
+              f'r = {td.get("correlation", float("nan")):.3f} and trade-off '
+              f'{td.get("tradeoff", float("nan")):.4f} vs our optimum\'s {b["tradeoff"]:.4f} '
+              '(rad/s per N/m per g): along eccentricity the trade-off still rises at the grid edge '
+              'in our model, so the choice between 2.5 and 3 mm is decided by small modelling '
+              'differences (R, ring mass, damping, "g-force" definition)')
         g2 = R.get('grid200')
         if g2:
             b2 = g2['best']
