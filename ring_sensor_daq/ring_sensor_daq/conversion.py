@@ -18,16 +18,8 @@ from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
-try:  # one home for the sensor constants: the simulator's measurement model
-    from ring_sensor_sim.sensor import (MMA7361L_SENSITIVITY, MMA7361L_ZERO_G,
-                                        STANDARD_GRAVITY)
-except ImportError:  # pragma: no cover - only while ring_sensor_sim.sensor is absent
-    #: [m/s^2] standard gravity (CGPM 1901, exact)
-    STANDARD_GRAVITY = 9.80665
-    #: MMA7361L typical sensitivity [V/g] per g-Select range [g] (data sheet, Vdd = 3.3 V)
-    MMA7361L_SENSITIVITY = {1.5: 0.800, 6.0: 0.206}
-    #: MMA7361L zero-g output [V] = Vdd / 2 at Vdd = 3.3 V
-    MMA7361L_ZERO_G = 1.65
+# One home for the sensor constants: the simulator's measurement model.
+from ring_sensor_sim.sensor import MMA7361L_SENSITIVITY, MMA7361L_ZERO_G, STANDARD_GRAVITY
 
 AXES = ('x', 'y', 'z')
 

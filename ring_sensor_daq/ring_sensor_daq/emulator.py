@@ -30,7 +30,7 @@ import tty
 
 import numpy as np
 
-from .conversion import AXES, AxisCalibration, MMA7361L_ZERO_G, accel_to_volts, \
+from .conversion import AXES, STANDARD_GRAVITY, AxisCalibration, MMA7361L_ZERO_G, accel_to_volts, \
     nominal_sensitivity
 from .frames import MAX_SAMPLES, SYNC, encode_frame
 
@@ -172,7 +172,7 @@ def parse_args(argv=None):
     p.add_argument('--amplitude', type=float, default=5.0, help='[m/s^2] sine amplitude')
     p.add_argument('--frequency', type=float, default=120.0, help='[Hz] sine frequency')
     p.add_argument('--gravity-axis', default=None, help='axis that also sees gravity')
-    p.add_argument('--gravity', type=float, default=9.80665, help='[m/s^2]')
+    p.add_argument('--gravity', type=float, default=STANDARD_GRAVITY, help='[m/s^2]')
     p.add_argument('--noise', type=float, default=0.0, help='[m/s^2] rms (model signal)')
     p.add_argument('--experiment', type=int, default=1, help='beam experiment preset (model)')
     p.add_argument('--stiffness', type=float, default=1500.0, help='[N/m] (model)')

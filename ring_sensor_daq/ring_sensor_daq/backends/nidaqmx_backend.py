@@ -23,10 +23,8 @@ import numpy as np
 from ..device import Device, DeviceChunk, DeviceError, DeviceLost, DeviceNotFound
 
 TERMINAL_CONFIGS = ('RSE', 'NRSE', 'DIFF', 'PSEUDO_DIFF', 'DEFAULT')
-try:   # one home for the instrument's numbers: the simulator's measurement model
-    from ring_sensor_sim.sensor import USB6009_MAX_AGGREGATE_RATE
-except ImportError:  # pragma: no cover - only while ring_sensor_sim.sensor is absent
-    USB6009_MAX_AGGREGATE_RATE = 48000.0   # [S/s] all AI channels together
+# One home for the instrument's numbers: the simulator's measurement model.
+from ring_sensor_sim.sensor import USB6009_MAX_AGGREGATE_RATE  # [S/s] all AI channels
 USB6009_AO_RANGE = (0.0, 5.0)          # [V]
 ERR_SAMPLES_NOT_YET_AVAILABLE = -200284
 ERR_SAMPLES_NO_LONGER_AVAILABLE = -200279   # buffer overrun

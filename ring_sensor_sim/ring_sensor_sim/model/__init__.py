@@ -5,7 +5,7 @@ the energy-balance steady state and the thesis's analyses. See ring_sensor_sim/R
 """
 
 from . import presets
-from .params import (G, OFF_BALANCE_SETTINGS, RPM_PER_RAD_S, STIFFNESS_LEVELS, BeamParams,
+from .params import (G, STANDARD_GRAVITY, OFF_BALANCE_SETTINGS, RPM_PER_RAD_S, STIFFNESS_LEVELS, BeamParams,
                      Configuration, ModelParameterError, MotorParams, RingParams)
 from .schedule import Schedule
 from .dynamics import (SimChunk, Simulator, SpinUpResult, mechanical_energy, rhs,
@@ -17,7 +17,7 @@ from .presets import BeamExperiment, RingExperiment
 
 __all__ = [
     'ModelParameterError', 'MotorParams', 'Configuration', 'BeamParams', 'RingParams',
-    'OFF_BALANCE_SETTINGS', 'STIFFNESS_LEVELS', 'G', 'RPM_PER_RAD_S', 'presets',
+    'OFF_BALANCE_SETTINGS', 'STIFFNESS_LEVELS', 'G', 'STANDARD_GRAVITY', 'RPM_PER_RAD_S', 'presets',
     'BeamExperiment', 'RingExperiment', 'Schedule', 'Simulator', 'SimChunk',
     'SpinUpResult', 'spin_up_batch', 'rhs', 'mechanical_energy', 'stationary_speeds',
     'steady_map', 'spin_up_speed', 'spin_up', 'SpinUp', 'SteadyState', 'SteadyMap',

@@ -17,11 +17,15 @@ import numpy as np
 
 __all__ = [
     'ModelParameterError', 'MotorParams', 'Configuration', 'BeamParams', 'RingParams',
-    'OFF_BALANCE_SETTINGS', 'STIFFNESS_LEVELS', 'G', 'RPM_PER_RAD_S',
+    'OFF_BALANCE_SETTINGS', 'STIFFNESS_LEVELS', 'G', 'STANDARD_GRAVITY', 'RPM_PER_RAD_S',
 ]
 
-#: standard gravity used by the thesis to express accelerations in g [m/s^2]
+#: the thesis's rounded g, used where the thesis expresses accelerations in g [m/s^2]
+#: (g-force of Eq. 21 and the figures), so our numbers compare with its numbers
 G = 9.81
+#: [m/s^2] standard gravity (CGPM 1901, exact): the "g" of accelerometer data sheets
+#: (the MMA7361L's mV/g); used by the sensor model and the DAQ conversion
+STANDARD_GRAVITY = 9.80665
 #: conversion factor rad/s -> rpm
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
