@@ -673,8 +673,11 @@ class Rig:
                     self._sim.set_schedule(q, Schedule([0.0, seg_dt], [a, b], 'linear'))
 
     def _segments(self, i0: int, n: int):
-        """Split [i0, i0 + n) at state-sample boundaries and at schedule knots."""
-        bounds = set(range((i0 // self._decim + 1) * self._decim, i0 + n, self._decim))
+        """Split [i0, i0 + n) at schedule knots (and at the end of a schedule). Inside a
+        segment the configuration is constant, or, while a linear schedule plays, the
+        model ramps stiffness and damping linearly from the segment's start to its end
+        (the system mass, which for the beam follows the stiffness, is the start's)."""
+        bounds = set()
         s = self._schedule
         if s is not None and s.running and not s.finished():
             # schedule time of each sample of the chunk
@@ -732,7 +735,7 @@ class Rig:
             for idx in range(first, b, self._decim):
                 k = idx - a
                 tau = (s.played + k) / self._fs if playing else tau0
-                truth_rows.append((idx, k, len(pieces) - 1, tau, cfg0))
+                truth_rows.append((idx, k, len(pieces) - 1, tau, cfg0, cfg1 is not None and k > 0))
             if playing:
                 s.played += b - a
                 s.elapsed = s.played / self._fs
@@ -760,8 +763,10 @@ class Rig:
         K = sim.stiffness[sel]
         C = sim.damping[sel]
         M = np.array([r[4].system_mass for r in rows])
-        # every state sample starts a segment, so K, C there are those of its configuration
-        zeta = np.array([r[4].damping_ratio() for r in rows])
+        # K, C of a state sample are those of its segment's configuration, or inside a ramp
+        # the values the model integrated with
+        zeta = np.array([(r[4].replace(stiffness=float(k), damping=float(c)) if r[5] else r[4])
+                         .damping_ratio() for r, k, c in zip(rows, K, C)])
         extra = self._truth_extra(rows, K)
         return TruthSamples(sequence=seq, sample_index=idx, t=t, stiffness=K.copy(),
                             damping=C.copy(), damping_ratio=zeta, system_mass=M, **extra)

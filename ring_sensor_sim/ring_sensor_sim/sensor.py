@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from typing import Optional, Tuple
 
 import numpy as np
+from numba import njit
 from scipy import signal
 
 from .model import ModelParameterError
@@ -202,6 +203,23 @@ class AccelReading:
 _EMPTY = np.zeros(0, dtype=np.float32)
 
 
+@njit(cache=True)
+def _sosfilt(sos, x, zi):
+    """scipy.signal.sosfilt (direct form II transposed) for one signal, in place on x;
+    zi (n_sections, 2) is updated. Compiled: the per-call overhead of scipy's version
+    dominated the node's budget at 20 chunks/s x 3 axes."""
+    for k in range(x.shape[0]):
+        v = x[k]
+        for s in range(sos.shape[0]):
+            b0, b1, b2 = sos[s, 0], sos[s, 1], sos[s, 2]
+            a1, a2 = sos[s, 4], sos[s, 5]
+            y = b0 * v + zi[s, 0]
+            zi[s, 0] = b1 * v - a1 * y + zi[s, 1]
+            zi[s, 1] = b2 * v - a2 * y
+            v = y
+        x[k] = v
+
+
 class SensorModel:
     """Accelerometer + DAQ + stroboscope for one sample rate; keeps filter and strobe
     state across chunks (call with consecutive chunks)."""
@@ -294,33 +312,37 @@ class SensorModel:
         a = np.asarray(acceleration, dtype=float)
         c = self._config
         n = a.shape[0]
-        out = {}
-        sat = np.zeros(n, dtype=bool)
+        axes = [ax for ax in AXES if ax in c.axes]
+        out = dict.fromkeys(AXES, _EMPTY)
         rng = c.range
-        for axis in AXES:
-            if axis not in c.axes:
-                out[axis] = _EMPTY
-                continue
-            s = a.copy() if axis == c.vibration_axis else np.zeros(n)
-            if not c.enabled:
-                out[axis] = s.astype(np.float32)
-                continue
-            sd = self.noise_std(axis)
-            if sd > 0:
-                s += self._rng.normal(0.0, sd, n)
-            f = self._filters.get(axis)
-            if f is not None and n:
-                s, zf = signal.sosfilt(f[1], s, zi=f[2])
-                self._filters[axis] = (f[0], f[1], zf, f[3])
-            # sensor range: the output saturates
-            sat |= np.abs(s) >= rng
-            s = np.clip(s, -rng, rng)
-            if c.daq_bits:
-                s, rail = self._quantize(s)
-                sat |= rail
-            out[axis] = s.astype(np.float32)
+        # rows: the measured axes; the vibration drives one of them, the others see no motion
+        s = np.zeros((len(axes), n))
+        s[axes.index(c.vibration_axis)] = a
+        if not c.enabled:
+            for i, axis in enumerate(axes):
+                out[axis] = s[i].astype(np.float32)
+            return AccelReading(x=out['x'], y=out['y'], z=out['z'], range=0.0,
+                                saturated_count=0, vibration_axis=AXES.index(c.vibration_axis))
+        if n:
+            sd = np.array([self.noise_std(axis) for axis in axes])
+            if np.any(sd > 0):
+                s += sd[:, None] * self._rng.standard_normal((len(axes), n))
+            for i, axis in enumerate(axes):
+                f = self._filters.get(axis)
+                if f is not None:
+                    row = s[i]                        # a view: filtered in place
+                    _sosfilt(f[1], row, f[2])         # f[2] (state) updated in place
+        # sensor range: the output saturates
+        sat = np.abs(s) >= rng
+        np.clip(s, -rng, rng, out=s)
+        if c.daq_bits:
+            s, rail = self._quantize(s)
+            sat |= rail
+        s32 = s.astype(np.float32)
+        for i, axis in enumerate(axes):
+            out[axis] = s32[i]
         return AccelReading(x=out['x'], y=out['y'], z=out['z'], range=rng,
-                            saturated_count=int(np.count_nonzero(sat)),
+                            saturated_count=int(np.count_nonzero(sat.any(axis=0))),
                             vibration_axis=AXES.index(c.vibration_axis))
 
     def _quantize(self, a):

@@ -158,11 +158,12 @@ def test_invalid_parameters_rejected_streaming_continues(ros_process, rclpy_node
     wait_for(rclpy_node, lambda: any(m.stiffness == 3000.0 for m in truth.msgs[n_before:]),
              5.0, 'stiffness 3000 in ground truth')
     first_new = next(m for m in truth.msgs[n_before:] if m.stiffness == 3000.0)
-    # real time: a chunk is produced when its last sample is due (<= 10 ms timer), so the
-    # first changed sample is stamped at most one chunk (50 ms) before the change and
-    # not after the reply
+    # real time: a chunk goes out at the first timer tick (every 25 ms) after its last
+    # sample is due, and the change applies from the next chunk, so the first changed
+    # sample is stamped at most one chunk + one tick (75 ms) before the change, and not
+    # after the reply
     ts = stamp_s(first_new.header.stamp)
-    assert t_req - 0.05 - 0.011 <= ts <= t_resp + 0.011, (t_req, ts, t_resp)
+    assert t_req - 0.05 - 0.025 - 0.005 <= ts <= t_resp + 0.005, (t_req, ts, t_resp)
     res = set_parameters(rclpy_node, NODE, {'voltage': 1.0})
     assert res[0].successful, res[0].reason
     spin_for(rclpy_node, 0.5)

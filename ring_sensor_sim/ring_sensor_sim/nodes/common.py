@@ -150,7 +150,9 @@ class SimNode(Node):
         self._chunks_total = 0
         self._lag_max = 0
         fs = self._rig.sample_rate
-        period = 0.0005 if self._mode == 'fast' else min(0.01, 0.5 * self._rig.chunk_duration)
+        # real time: a tick every half chunk (<= 25 ms); work is derived from the monotonic
+        # clock, so late or early ticks only shift when a due chunk goes out, never the data
+        period = 0.0005 if self._mode == 'fast' else min(0.025, 0.5 * self._rig.chunk_duration)
         self._timer = self.create_timer(period, self._tick)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
