@@ -190,8 +190,24 @@ class Context:
             rec = self.rec(exp)
             V, _, _ = self.experiment_config(exp)
             w_max = 1.25 * MotorParams().free_speed(V)
-            return analysis.level_results(rec, w_max=w_max, settle=2.0, window=0.5)
+            return analysis.level_results(rec, w_max=w_max, settle=2.0, window=0.5, hop=2.0)
         return self.cached(('levels', exp), compute)
+
+    def segment_track(self, exp, seg):
+        """0.1 s-window speed/amplitude track of one stiffness level: every 0.1 s over the
+        first 2 s (spin-up), every 1 s after (steady). Shared by Figs. 23 and 25."""
+        def compute():
+            from ring_sensor_sim.model import MotorParams
+            rec = self.rec(exp)
+            V, _, _ = self.experiment_config(exp)
+            w_max = 1.25 * MotorParams().free_speed(V)
+            t_split = min(seg.t_start + 2.0, seg.t_end)
+            a = analysis.tone_track(rec.accel, seg.t_start, t_split, 0.1, w_max, hop=0.1,
+                                    w_min=40.0)
+            b = analysis.tone_track(rec.accel, t_split, seg.t_end, 0.1, w_max, hop=1.0,
+                                    w_min=40.0)
+            return {k: np.concatenate([a[k], b[k]]) for k in a}
+        return self.cached(('segtrack', exp, seg.index), compute)
 
     def beam_model(self, exp, stiffness):
         from ring_sensor_sim.model import studies
@@ -453,23 +469,20 @@ def fig_beam_speed_time(ctx, exp, fig_id):
     rec = ctx.rec(exp)
     d = _beam_arrays(ctx, exp)
     model = ctx.beam_model(exp, d['K'])
-    from ring_sensor_sim.model import MotorParams
-    V, _, _ = ctx.experiment_config(exp)
     fig, ax = plt.subplots(figsize=(6.8, 4.2))
     cmap = plt.get_cmap('viridis')
     tt = model['trace_time']
     segs = analysis.segments(rec)
     for k, (K, tr) in enumerate(zip(model['stiffness'], model['speed_trace'])):
         c = cmap(k / max(len(segs) - 1, 1))
-        ax.plot(tt, tr, '-', color=c, lw=1, label=f'{K:.0f} N/m' if True else None)
-    w_max = 1.25 * MotorParams().free_speed(V)
+        ax.plot(tt, tr, '-', color=c, lw=1, label=f'{K:.0f} N/m')
     for k, s in enumerate(segs):
-        tr = analysis.tone_track(rec.accel, s.t_start, min(s.t_start + 2.0, s.t_end), 0.1, w_max,
-                                 hop=0.1, w_min=40.0)
+        tr = ctx.segment_track(exp, s)
         c = cmap(k / max(len(segs) - 1, 1))
         ax.plot(tr['t'] - s.t_start, tr['frequency'], '.', color=c, ms=3)
     ax.plot([], [], 'k-', label='model ODE from rest (simulation)')
     ax.plot([], [], 'k.', label='bag: accelerometer, 0.1 s windows')
+    ax.set_ylim(bottom=0)
     ax.set_xlabel('time since motor start [s]')
     ax.set_ylabel('motor speed [rad/s]')
     _rpm_axis(ax).set_ylabel('[rpm]')
@@ -505,14 +518,11 @@ def fig_beam_resonance(ctx, exp, fig_id):
 def fig_beam_displacement(ctx, exp, fig_id):
     plt = _plt()
     rec = ctx.rec(exp)
-    from ring_sensor_sim.model import MotorParams
-    V, _, _ = ctx.experiment_config(exp)
-    w_max = 1.25 * MotorParams().free_speed(V)
     segs = analysis.segments(rec)
     fig, ax = plt.subplots(figsize=(6.8, 4.2))
     cmap = plt.get_cmap('viridis')
     for k, s in enumerate(segs):
-        tr = analysis.tone_track(rec.accel, s.t_start, s.t_end, 0.1, w_max, hop=0.2, w_min=40.0)
+        tr = ctx.segment_track(exp, s)
         ax.plot(tr['t'] - s.t_start, tr['amplitude'] / tr['frequency'] ** 2 * 1e3, '-',
                 color=cmap(k / max(len(segs) - 1, 1)), lw=1, label=f'{s.stiffness:.0f} N/m')
     ax.set_yscale('log')
@@ -641,7 +651,7 @@ def _ring_track(ctx, exp):
         V, _, _ = ctx.experiment_config(exp)
         w_max = 1.25 * MotorParams().free_speed(V)
         tr = analysis.tone_track(rec.accel, rec.accel.t[0], rec.accel.t[-1], 0.2, w_max,
-                                 hop=0.05, w_min=40.0)
+                                 hop=0.1, w_min=40.0)
         ring = RingParams()
         if rec.wrench is not None:
             F = np.interp(tr['t'], rec.wrench['t'], rec.wrench['force'])
