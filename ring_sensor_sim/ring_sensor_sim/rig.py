@@ -692,9 +692,13 @@ class Rig:
         edges = [i0] + sorted(bounds) + [i0 + n]
         return list(zip(edges[:-1], edges[1:]))
 
-    def step(self) -> RigChunk:
-        """Simulate and measure the next chunk (``chunk_size`` samples)."""
-        return self._produce(self._chunk)
+    def step(self, n_samples: Optional[int] = None) -> RigChunk:
+        """Simulate and measure the next chunk: ``chunk_size`` samples, or ``n_samples``
+        (e.g. a shorter last chunk)."""
+        n = self._chunk if n_samples is None else int(n_samples)
+        if n < 1 or n != (self._chunk if n_samples is None else n_samples):
+            raise ModelParameterError('n_samples', n_samples, 'integer >= 1')
+        return self._produce(n)
 
     def run(self, duration: float) -> Iterator[RigChunk]:
         """Chunks covering ``duration`` [s] of simulated time (the last one may be shorter

@@ -334,7 +334,7 @@ class SimNode(Node):
             if rig.sample_index + n > due:
                 break
             self._lag_max = max(self._lag_max, due - rig.sample_index - n)
-            chunk = rig._produce(n) if n != rig.chunk_size else rig.step()
+            chunk = rig.step(n)
             self._publish(chunk)
             if now - t_start > _MAX_BATCH_WALL:
                 break    # let services and parameter changes in; the rest is still due
