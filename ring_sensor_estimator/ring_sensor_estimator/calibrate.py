@@ -137,13 +137,13 @@ def estimates_from_chunks(chunks, window_duration=0.2, output_rate=20.0, w_min=1
             tone = estimate_tone(win.samples, win.sample_rate, cfg,
                                  clip_level=win.clip_level if win.clip_level > 0 else None)
             t.append(win.end_stamp if win.end_stamp is not None else win.end_index / win.sample_rate)
-            w.append(tone.frequency)
+            w.append(tone.frequency_end if np.isfinite(tone.frequency_end) else tone.frequency)
             a.append(tone.amplitude)
             f.append((win.flags | tone.flags) & 0x7F)
     return np.array(t), np.array(w), np.array(a), np.array(f, dtype=np.int64)
 
 
-def calibrate_bag(bag, degree=2, amplitude_degree=1, subject='', setting=None, max_gap=0.05,
+def calibrate_bag(bag, degree=3, amplitude_degree=0, subject='', setting=None, max_gap=0.05,
                   window_duration=0.2, w_range=(10.0, 2000.0), **topics):
     """Calibration from a bag (see module doc); returns (Calibration, info dict)."""
     series = read_bag_series(bag, **topics)
@@ -180,9 +180,11 @@ def main(argv=None):
     p.add_argument('--truth-topic', default='ground_truth',
                    help='GroundTruth (grip_force) or WrenchStamped (force.z) topic')
     p.add_argument('--accel-topic', default='accel', help='used when there is no estimate topic')
-    p.add_argument('--degree', type=int, default=2, help='polynomial degree in frequency (1..4)')
-    p.add_argument('--amplitude-degree', type=int, default=1,
-                   help='degree of amplitude terms (0 = frequency only)')
+    p.add_argument('--degree', type=int, default=3, help='polynomial degree in frequency (1..4)')
+    p.add_argument('--amplitude-degree', type=int, default=0,
+                   help='degree of amplitude terms (0 = frequency only, the default: the '
+                        'amplitude lags a changing grip differently from the speed, so amplitude '
+                        'terms fitted on one squeeze generalise badly, see README)')
     p.add_argument('--max-gap', type=float, default=0.05,
                    help='[s] do not interpolate the truth across holes longer than this')
     p.add_argument('--setting', action='append', default=[], metavar='KEY=VALUE',

@@ -79,7 +79,7 @@ PARAMS = {
                             False),
     'full_scale_force': (_D, 8.0, '[N] grip force at normalized force level 1 (section 3.2.3)',
                          (1e-3, 1e4), False),
-    'window_duration': (_D, 0.2, '[s] analysis window length (longer: more precise, slower)',
+    'window_duration': (_D, 0.15, '[s] analysis window length (longer: more precise, slower)',
                         (0.01, 5.0), False),
     'output_rate': (_D, 20.0, '[Hz] estimates per second (window hop = 1 / rate)', (0.5, 1000.0),
                     False),

@@ -101,7 +101,7 @@ def test_fit_rejects_bad_arrays():
 
 def _good(tmp_path):
     w, a, f = synthetic()
-    cal = fit_calibration(w, f, amplitude=a)
+    cal = fit_calibration(w, f, amplitude=a, degree=2, amplitude_degree=1)
     return cal.to_dict()
 
 

@@ -44,7 +44,7 @@ class EstimatorSettings:
     ring: RingParams = field(default_factory=RingParams)
     beam: BeamParams = field(default_factory=BeamParams)
     full_scale_force: float = 8.0            # [N] grip force at NFL 1
-    window_duration: float = 0.2             # [s]
+    window_duration: float = 0.15            # [s] (tracking 2 Hz vs precision: README)
     output_rate: float = 20.0                # [Hz]
     table_points: int = 2001
     min_speed_fraction: float = 0.05         # search from this fraction of the free speed
@@ -55,6 +55,10 @@ class EstimatorSettings:
     max_windows_per_chunk: int = 10
     ode_points: int = 81                     # ODE-refined points per table curve (0 = none)
     use_motor_state: bool = False            # fuse an external speed reading (encoder/strobe)
+    chirp_order: int = 2                     # frequency-sweep polynomial order of the fit
+    chirp_deadband: float = 20.0             # [rad/s^2] sweep rates below are not corrected
+    track_dynamics: bool = True              # invert the speed at the window's end, corrected
+    #                                          for the motor's lag (chirp rate x time constant)
     inversion: InversionConfig = field(default_factory=InversionConfig)
 
     def validate(self):
@@ -112,6 +116,10 @@ class Estimate:
     valid: bool = False
     flags: int = 0
     snr_db: float = NAN
+    quasi_static_frequency: float = NAN   # [rad/s] the speed the inversion used
+    frequency_end: float = NAN            # [rad/s] at the last sample (sweep fit)
+    chirp_rate: float = NAN               # [rad/s^2] at the last sample (sweep fit)
+    time_constant: float = NAN            # [s] motor speed time constant used
     end_index: int = 0
     n_clipped: int = 0
     n_missing: int = 0
@@ -138,7 +146,8 @@ class StiffnessEstimator:
         self.grip = GripMapping(s.ring, s.full_scale_force) if s.model == 'ring' else None
         w_free = s.motor.free_speed(s.voltage)
         self.spectral = SpectralConfig(w_min=s.min_speed_fraction * w_free,
-                                       w_max=s.max_speed_fraction * w_free)
+                                       w_max=s.max_speed_fraction * w_free,
+                                       fit_chirp=s.track_dynamics, chirp_order=s.chirp_order)
         if reset_window or self._window is None:
             self._window = SlidingWindow(s.window_duration, 1.0 / s.output_rate,
                                          stamp_tolerance=s.stamp_tolerance,
@@ -202,16 +211,42 @@ class StiffnessEstimator:
                 tone.frequency = v * (tone.frequency / tone.frequency_variance + ws / vs)
                 tone.frequency_variance = v
         if tone.ok:
-            e.motor_frequency = tone.frequency
-            e.motor_frequency_variance = tone.frequency_variance
+            # the speed at the stamp (last sample) when the sweep is fitted, else the mean
+            track = s.track_dynamics and np.isfinite(tone.frequency_end)
+            e.motor_frequency = tone.frequency_end if track else tone.frequency
+            e.motor_frequency_variance = (tone.frequency_end_variance if track
+                                          else tone.frequency_variance)
             e.vibration_amplitude = tone.amplitude
             e.vibration_amplitude_variance = tone.amplitude_variance
         if tone.ok and table is not None:
             prior = self._prior
             if prior is not None and stamp - prior.time > s.prior_timeout:
                 prior = None
-            inv = invert(table, tone.frequency, tone.frequency_variance, tone.amplitude,
+            w_inv, var_inv = tone.frequency, tone.frequency_variance
+            if s.track_dynamics and np.isfinite(tone.frequency_end):
+                # quasi-static speed at the last sample: w_end + tau dw/dt (the speed lags
+                # a stiffness change with the motor's time constant tau)
+                first = invert(table, tone.frequency_end, tone.frequency_end_variance,
+                               tone.amplitude, tone.amplitude_variance, prior=prior,
+                               time_now=stamp, config=s.inversion)
+                tau = first.time_constant if np.isfinite(first.time_constant) else 0.0
+                tau = min(tau, s.window_duration)     # guard near a fold (tau -> inf)
+                # dead band: at constant stiffness the speed still beats slowly (~10 rad/s^2
+                # sweep rates); those are not stiffness changes. Inside the band no
+                # correction, but its size counts as model uncertainty in the variance.
+                rate = tone.chirp_rate
+                band = s.chirp_deadband + 3.0 * math.sqrt(max(tone.chirp_rate_variance, 0.0))
+                used = math.copysign(max(abs(rate) - band, 0.0), rate)
+                w_inv = tone.frequency_end + tau * used
+                var_inv = (tone.frequency_end_variance + tau * tau * tone.chirp_rate_variance
+                           + 2.0 * tau * tone.cov_end_chirp + (tau * min(abs(rate), band)) ** 2)
+            inv = invert(table, w_inv, var_inv, tone.amplitude,
                          tone.amplitude_variance, prior=prior, time_now=stamp, config=s.inversion)
+            e.quasi_static_frequency = w_inv
+            self._var_inv = var_inv
+            e.frequency_end, e.chirp_rate = tone.frequency_end, tone.chirp_rate
+            if s.track_dynamics and np.isfinite(tone.frequency_end):
+                e.time_constant = tau
             flags |= inv.flags & PUBLISHED_FLAGS
             e.stiffness, e.stiffness_variance = inv.stiffness, inv.stiffness_variance
             e.damping, e.damping_variance = inv.damping, inv.damping_variance
@@ -226,8 +261,11 @@ class StiffnessEstimator:
                 e.normalized_force_level, e.normalized_force_level_variance = g.nfl, g.nfl_variance
                 e.grip_force, e.grip_force_variance = g.grip_force, g.grip_force_variance
         if tone.ok and self.calibration is not None and s.model == 'ring':
-            f, v = self.calibration.force(tone.frequency, tone.amplitude,
-                                          tone.frequency_variance, tone.amplitude_variance)
+            # the calibration maps quasi-static speeds (fitted on a slow squeeze): use the
+            # lag-corrected speed when tracking
+            wq = e.quasi_static_frequency if np.isfinite(e.quasi_static_frequency) else tone.frequency
+            vq = self._var_inv if np.isfinite(e.quasi_static_frequency) else tone.frequency_variance
+            f, v = self.calibration.force(wq, tone.amplitude, vq, tone.amplitude_variance)
             e.grip_force, e.grip_force_variance = f, v
             flags |= FLAG_CALIBRATED
             if not self.calibration.in_range(tone.frequency, tone.amplitude):

@@ -324,7 +324,7 @@ def _terms(degree, amplitude_degree):
     return [(i, j) for j in range(amplitude_degree + 1) for i in range(degree + 1) if i + j <= max(degree, 1)]
 
 
-def fit_calibration(frequency, force, amplitude=None, degree=2, amplitude_degree=1,
+def fit_calibration(frequency, force, amplitude=None, degree=3, amplitude_degree=0,
                     subject='', setting=None):
     """Least-squares fit of force [N] against motor frequency [rad/s] (and amplitude).
 

@@ -51,7 +51,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ring_sensor_sim.model import (BeamParams, MotorParams, RingParams, presets, steady_map)
+from ring_sensor_sim.model import (BeamParams, MotorParams, RingParams, load_torque, presets,
+                                   steady_map)
 
 from .flags import (BRANCH_SUBCRITICAL, BRANCH_SUPERCRITICAL, BRANCH_UNKNOWN, FLAG_AMBIGUOUS,
                     FLAG_NO_SIGNAL, FLAG_OUT_OF_RANGE, FLAG_TABLE_STALE)
@@ -107,6 +108,7 @@ class Curve:
     system_mass: np.ndarray = None
     ode_speed_ratio: np.ndarray = None   # ODE / energy-balance speed at the refined points
     speed_tolerance: np.ndarray = None   # relative model uncertainty of the speed per point
+    time_constant: np.ndarray = None     # [s] of the speed's response around each point
 
 
 @dataclass
@@ -252,12 +254,34 @@ def build_table(spec, refine=True):
     wn = np.sqrt(K / (M + spec.off_balance_mass))
     C = np.asarray(arr['damping'], float)
     curves = _curves(K, speeds, stable, amp, wn, C, M)
+    for c in curves:
+        c.time_constant = _time_constant(spec, c)
     table = InversionTable(spec=spec, stiffness=K, speeds=speeds, stable=stable, amplitude=amp,
                            natural_frequency=wn, damping=C, system_mass=M, curves=curves,
                            build_time=time.perf_counter() - t0)
     if spec.ode_points and refine:
         table = refine_table(table)
     return table
+
+
+def _time_constant(spec, c):
+    """Time constant [s] of the averaged speed dynamics around each stationary point.
+
+    Averaged over a revolution, ``(J + m l^2) dw/dt = drive(w) - H(w; K)`` (model-notes
+    section 7, with the model's ``load_torque`` H); linearised at a stable root
+    ``tau = (J + m l^2) / (b + dH/dw)`` with b = nu + Kb Kt / R (MotorParams.speed_damping).
+    The estimator uses it to undo the motor's lag when the speed changes (tracking)."""
+    inertia = spec.motor.rotor_inertia + spec.off_balance_mass * spec.eccentricity ** 2
+    w = c.speed
+    dw = 1e-5 * w
+
+    def h(x):
+        return load_torque(x, spec.off_balance_mass, spec.eccentricity, c.system_mass,
+                           c.stiffness, c.damping)
+    dh = (h(w + dw) - h(w - dw)) / (2 * dw)
+    den = spec.motor.speed_damping() + dh
+    with np.errstate(divide='ignore'):
+        return np.where(den > 0, inertia / den, np.inf)
 
 
 def refine_table(table, n_points=None):
@@ -379,6 +403,7 @@ class Inversion:
     flags: int = 0
     predicted_amplitude: float = float('nan')
     natural_frequency: float = float('nan')
+    time_constant: float = float('nan')  # [s] speed response time constant at the solution
     curve: int = -1
     piece: int = -1
     candidates: list = field(default_factory=list)   # [(K, score, branch)] for diagnostics
@@ -523,6 +548,9 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
     out.curve, out.piece = b['curve'], b['piece']
     out.branch = b['branch']
     out.natural_frequency = b['wn']
+    cb = table.curves[b['curve']]
+    if cb.time_constant is not None:
+        out.time_constant = _interp(cb.time_constant, b['cell'], b['t'])
     out.predicted_amplitude = b['a_pred']
     if b['kind'] == 'extremum':
         out.flags |= FLAG_AMBIGUOUS

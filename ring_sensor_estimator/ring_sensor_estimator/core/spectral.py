@@ -32,6 +32,10 @@ Method (plain numpy/scipy, no ROS):
    contiguous samples this equals the Cramer-Rao bound
    ``var(w) = 24 sigma^2 / (A^2 N (N^2 - 1))`` [rad^2/sample^2] and ``var(A) = 2 sigma^2/N``
    (see :func:`crb_frequency_variance` for the factor 2 against the 12 sigma^2 form).
+6. **Chirp.** With ``fit_chirp`` the phase is refined to ``w n + beta n^2 / 2`` (Gauss-
+   Newton, variable projection) and ``frequency_end`` = the frequency at the window's last
+   sample and ``chirp_rate`` (rad/s^2) are reported with their covariance; ``frequency``
+   stays the stationary ML estimate (the window's mean frequency).
 
 Units: frequencies in rad/s, amplitudes in the unit of the samples (m/s^2).
 """
@@ -61,12 +65,15 @@ class SpectralConfig:
     harmonic_order: int = 4               # sub-harmonic check down to peak / harmonic_order
     fit_harmonics: int = 5                # harmonics the ML fit may include (1 = fundamental only)
     detection_threshold: float = 30.0     # line power / mean noise power per bin (~15 dB)
-    harmonic_rel_db: float = 40.0         # a line weaker than peak - this [dB] is ignored
+    harmonic_rel_db: float = 40.0         # a harmonic weaker than peak - this [dB] is ignored
+    subharmonic_rel_db: float = 20.0      # a sub-harmonic weaker than this is not the fundamental
     zero_pad: int = 4                     # zero-padding factor of the coarse DFT
     min_samples: int = 32                 # fewer usable samples -> no fit
     min_cycles: float = 2.0               # window must span this many periods of w_min
     auto_clip_run: int = 3                # flat-top detection when clip_level is None
     min_unclipped_fraction: float = 0.15  # below this the fit is flagged heavy clipping
+    fit_chirp: bool = True                # also fit a frequency sweep (frequency_end)
+    chirp_order: int = 2                  # 1: linear sweep, 2: quadratic sweep
 
     def validate(self):
         if not (np.isfinite(self.w_min) and self.w_min > 0):
@@ -98,6 +105,11 @@ class ToneEstimate:
     n_clipped: int = 0
     n_missing: int = 0
     coarse_frequency: float = float('nan')     # [rad/s] interpolated DFT start value
+    frequency_end: float = float('nan')        # [rad/s] at the window's last sample (chirp fit)
+    frequency_end_variance: float = float('nan')
+    chirp_rate: float = float('nan')           # [rad/s^2] d(frequency)/dt within the window
+    chirp_rate_variance: float = float('nan')
+    cov_end_chirp: float = float('nan')        # [rad^2/s^3] covariance(frequency_end, chirp_rate)
     flags: int = 0                             # FLAG_* bits of StiffnessEstimate + FIT_FLAG_*
     extra: dict = field(default_factory=dict)
 
@@ -292,9 +304,11 @@ def estimate_tone(samples, sample_rate, config=None, *, clip_level=None, valid=N
             z = 0.0
         return z, amp2
 
-    def significant_line(ws, j):
+    def significant_line(ws, j, rel_power=rel):
         z, amp2 = line_z(ws, j)
-        return z >= cfg.detection_threshold and amp2[j] >= rel * max(amp2)
+        return z >= cfg.detection_threshold and amp2[j] >= rel_power * max(amp2)
+
+    rel_sub = 10.0 ** (-cfg.subharmonic_rel_db / 10.0)
 
     k_fund = None
     w_peak = k_peak * dw / fs
@@ -305,7 +319,9 @@ def estimate_tone(samples, sample_rate, config=None, *, clip_level=None, valid=N
         kk = local_peak(centre, max(1.0, 0.6 * bin_pad))
         if kk is None or spec[kk] < cfg.detection_threshold * noise:
             continue
-        if significant_line([kk * dw / fs, w_peak], 0):
+        # the fundamental of a vibration motor dominates (clipping and speed ripple make
+        # weaker harmonics); a sub-harmonic far below the peak is a spur / sideband
+        if spec[kk] >= rel_sub * p_peak and significant_line([kk * dw / fs, w_peak], 0, rel_sub):
             k_fund = kk
             break
     if k_fund is None and k_lo <= k_peak <= k_hi:
@@ -361,11 +377,7 @@ def estimate_tone(samples, sample_rate, config=None, *, clip_level=None, valid=N
     dof = max(1, est.n_used - n_par)
     sigma2 = rss / dof
     a_mat = _design(wn_hat, nu, harmonics)
-    dmodel_dw = np.zeros_like(nu)
-    for i, h in enumerate(harmonics):
-        ah, bh = coef[1 + 2 * i], coef[2 + 2 * i]
-        ph = h * wn_hat * nu
-        dmodel_dw += h * nu * (-ah * np.sin(ph) + bh * np.cos(ph))
+    dmodel_dw = _dphase(wn_hat, 0.0, nu, harmonics, coef) * nu
     jac = np.column_stack([dmodel_dw, a_mat])
     try:
         cov = sigma2 * np.linalg.inv(jac.T @ jac)
@@ -387,4 +399,109 @@ def estimate_tone(samples, sample_rate, config=None, *, clip_level=None, valid=N
     est.harmonics = tuple(float(np.hypot(coef[1 + 2 * i], coef[2 + 2 * i]))
                           for i in range(1, len(harmonics)))
     est.extra['harmonic_numbers'] = tuple(harmonics)
+    est.frequency_end = est.frequency
+    est.frequency_end_variance = est.frequency_variance
+    est.chirp_rate = 0.0
+    est.chirp_rate_variance = 0.0
+    est.cov_end_chirp = 0.0
+    if cfg.fit_chirp:
+        # every harmonic below Nyquist joins the chirp fit: a chirped harmonic is smeared
+        # in the spectrum (h times the sweep), so the line test above can miss it, and an
+        # unmodelled harmonic biases the sweep rate (2 extra parameters cost ~nothing)
+        hs = [h for h in range(1, cfg.fit_harmonics + 1) if h * wn_hat < 0.95 * np.pi]
+        c0, r0 = _solve(wn_hat, nu, yu, hs)
+        _fit_chirp(est, wn_hat, nu, yu, hs, c0, r0, n_total, fs, order=cfg.chirp_order)
     return est
+
+
+def _dphase(w, beta, n, harmonics, coef):
+    """d(model)/d(phase) per sample for phase(n) = w n + beta n^2 / 2 (times h per harmonic)."""
+    return _dphase_poly(w * n + 0.5 * beta * n * n, harmonics, coef)
+
+
+def _dphase_poly(ph0, harmonics, coef):
+    out = np.zeros_like(ph0)
+    for i, h in enumerate(harmonics):
+        ah, bh = coef[1 + 2 * i], coef[2 + 2 * i]
+        ph = h * ph0
+        out += h * (-ah * np.sin(ph) + bh * np.cos(ph))
+    return out
+
+
+def _design_phase(ph0, harmonics):
+    cols = [np.ones_like(ph0)]
+    for h in harmonics:
+        cols.append(np.cos(h * ph0))
+        cols.append(np.sin(h * ph0))
+    return np.column_stack(cols)
+
+
+def _fit_chirp(est, w0, nu, yu, harmonics, coef0, rss0, n_total, fs, order=2, iterations=8):
+    """Refine to a polynomial phase ``sum_k q_k u^k`` (k = 1 .. order + 1, u = n / (N/2)
+    in [-1, 1]): order 1 is a linear chirp, order 2 a quadratic frequency sweep. Gauss-
+    Newton with variable projection (the linear amplitudes are re-solved every step).
+    Reports the frequency at the window's last sample and its time derivative there, with
+    their covariance. Used to track a speed that changes within the window (a 2 Hz grip)
+    without the window's lag; order 2 keeps the end value unbiased for a curved sweep."""
+    half = 0.5 * n_total
+    u = nu / half
+    powers = np.arange(1, order + 2)
+    q = np.zeros(order + 1)
+    q[0] = w0 * half                                 # phase = w n = (w half) u
+    coef, rss = coef0, rss0
+
+    def phase(qv):
+        return sum(qv[k] * u ** (k + 1) for k in range(len(qv)))
+
+    for _ in range(iterations):
+        ph0 = phase(q)
+        d = _dphase_poly(ph0, harmonics, coef)
+        a = _design_phase(ph0, harmonics)
+        jac = np.column_stack([d * u ** p for p in powers] + [a])
+        r = yu - a @ coef
+        try:
+            step = np.linalg.solve(jac.T @ jac, jac.T @ r)
+        except np.linalg.LinAlgError:
+            return
+        dq = step[:order + 1]
+        # trust region: the phase may move by at most pi/2 anywhere in the window per
+        # step (|u| <= 1), so Gauss-Newton cannot jump to an aliased solution
+        big = float(np.sum(np.abs(dq)))
+        if big > 0.5 * np.pi:
+            dq = dq * (0.5 * np.pi / big)
+        q_new = q + dq
+        a_new = _design_phase(phase(q_new), harmonics)
+        c_new, _ = _lsq(a_new, yu)
+        r_new = yu - a_new @ c_new
+        rss_new = float(r_new @ r_new)
+        if rss_new > rss * (1 + 1e-12):
+            break
+        q, coef, rss = q_new, c_new, rss_new
+        if np.all(np.abs(dq) < 1e-10):
+            break
+    dof = max(1, len(yu) - (len(coef) + order + 1))
+    sigma2 = rss / dof
+    ph0 = phase(q)
+    d = _dphase_poly(ph0, harmonics, coef)
+    jac = np.column_stack([d * u ** p for p in powers] + [_design_phase(ph0, harmonics)])
+    try:
+        cov = sigma2 * np.linalg.inv(jac.T @ jac)[:order + 1, :order + 1]
+    except np.linalg.LinAlgError:
+        return
+    u_end = (n_total - 1) / 2.0 / half
+    # frequency [rad/sample] = dphase/dn = sum k q_k u^(k-1) / half; its derivative per
+    # sample = sum k (k-1) q_k u^(k-2) / half^2
+    g_w = np.array([p * u_end ** (p - 1) / half for p in powers])
+    g_d = np.array([p * (p - 1) * u_end ** max(p - 2, 0) / half ** 2 if p >= 2 else 0.0
+                    for p in powers])
+    w_end = float(g_w @ q) * fs
+    w_mean = float(q[0] / half * fs)
+    if not (np.isfinite(w_end) and abs(w_end - w_mean) <= 0.25 * abs(w_mean)):
+        est.extra['chirp_rejected'] = w_end          # implausible sweep: keep the mean
+        return
+    est.frequency_end = w_end
+    est.frequency_end_variance = float(g_w @ cov @ g_w) * fs * fs
+    est.chirp_rate = float(g_d @ q) * fs * fs             # [rad/s^2] at the last sample
+    est.chirp_rate_variance = float(g_d @ cov @ g_d) * fs ** 4
+    est.cov_end_chirp = float(g_w @ cov @ g_d) * fs ** 3
+    est.extra['chirp_centre_frequency'] = float(q[0] / half * fs)
