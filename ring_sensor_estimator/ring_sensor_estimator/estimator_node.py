@@ -92,6 +92,9 @@ PARAMS = {
     'table_points': (_I, 2001, '[1] stiffness grid points of the model table', (64, 100000), False),
     'ode_points': (_I, 81, '[1] points per table curve corrected with the Eq. 9 integrator '
                    '(0 = energy balance only)', (0, 1000), False),
+    'track_dynamics': (_B, True, 'invert the speed at the window\'s last sample corrected for the '
+                       'motor\'s lag (sweep fit x time constant); false = the window\'s mean speed',
+                       None, False),
     'use_motor_state': (_B, False, 'fuse motor_state speed readings (encoder/strobe, variance > 0) '
                         'with the accelerometer frequency', None, False),
     'amplitude_tolerance': (_D, 0.2, '[1] relative model uncertainty of the vibration amplitude '
@@ -140,6 +143,7 @@ def settings_from(values, base=None):
         window_duration=float(values['window_duration']), output_rate=float(values['output_rate']),
         table_points=int(values['table_points']), ode_points=int(values['ode_points']),
         sensor_range=float(values['sensor_range']), use_motor_state=bool(values['use_motor_state']),
+        track_dynamics=bool(values['track_dynamics']),
         inversion=inv)
     s.validate()
     s.table_spec().validate()

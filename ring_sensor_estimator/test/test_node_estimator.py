@@ -147,8 +147,9 @@ def test_gap_in_data_flagged_and_bad_parameters_rejected(ros_process, rclpy_node
     gap = [e for e in ests.msgs if e.flags & StiffnessEstimate.FLAG_GAP]
     assert gap and all(not e.valid for e in gap)
     for e in ests.msgs:
-        end = round(stamp_s(e.header.stamp) - 1000.0, 4) * 10_000
-        overlaps = end - 1999 <= 6499 and end >= 6000
+        end = round((stamp_s(e.header.stamp) - 1000.0) * 10_000)
+        n = round(e.window_duration * 10_000)
+        overlaps = end - n + 1 <= 6499 and end >= 6000
         assert bool(e.flags & StiffnessEstimate.FLAG_GAP) == overlaps, end
     assert ests.msgs[-1].motor_frequency == pytest.approx(250.0, abs=0.05)
     # invalid parameters: rejected with a reason naming the field and range
