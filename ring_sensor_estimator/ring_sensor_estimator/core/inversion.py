@@ -466,24 +466,30 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
                               kind='crossing'))
         # just beyond a speed extremum: no crossing, but compatible within n sigma
         for k, wext in c.extrema:
-            if abs(w - wext) <= cfg.out_of_range_sigma * sd_w and not any(
+            tol_k = float(c.speed_tolerance[k]) if c.speed_tolerance is not None else 0.0
+            sd_k = np.sqrt(var_w + ((cfg.speed_tolerance + tol_k) * w) ** 2)
+            if abs(w - wext) <= cfg.out_of_range_sigma * sd_k and not any(
                     cd['curve'] == ci and abs(cd['cell'] - k) <= 2 for cd in cands):
                 K = float(c.stiffness[k])
                 # w ~ w_ext + 0.5 w'' dK^2: dK ~ sqrt(2 sd_w / |w''|)
                 seg_k, seg_w = c.stiffness[max(k - 2, 0):k + 3], c.speed[max(k - 2, 0):k + 3]
                 curv = abs(np.polyfit(seg_k - seg_k[0], seg_w, 2)[0] * 2.0) if len(seg_k) >= 3 else 0
-                var_K = (2.0 * max(sd_w, abs(w - wext)) / max(curv, 1e-300))
+                var_K = (2.0 * max(sd_k, abs(w - wext)) / max(curv, 1e-300))
                 cands.append(dict(K=K, var=var_K, curve=ci, piece=int(c.piece[min(k, len(c.piece) - 1)]),
                                   cell=k, t=0.0, kind='extremum'))
         # just beyond a curve end (the body's range limit, e.g. NFL 1): compatible within
         # n sigma of the speed (incl. the model tolerance) -> the end itself
         for end in (0, len(c.speed) - 1):
             cell = min(end, len(c.speed) - 2)
-            if abs(w - c.speed[end]) <= cfg.out_of_range_sigma * sd_w and not any(
+            inner = 1 if end == 0 else end - 1
+            beyond = (w - c.speed[end]) * (c.speed[end] - c.speed[inner]) > 0
+            tol_e = float(c.speed_tolerance[end]) if c.speed_tolerance is not None else 0.0
+            sd_e = np.sqrt(var_w + ((cfg.speed_tolerance + tol_e) * w) ** 2)
+            if beyond and abs(w - c.speed[end]) <= cfg.out_of_range_sigma * sd_e and not any(
                     cd['curve'] == ci and abs(cd['cell'] - cell) <= 2 for cd in cands):
                 slope = (c.speed[cell + 1] - c.speed[cell]) / (c.stiffness[cell + 1] - c.stiffness[cell])
                 cands.append(dict(K=float(c.stiffness[end]),
-                                  var=var_w_tot / max(abs(slope), 1e-300) ** 2, curve=ci,
+                                  var=sd_e ** 2 / max(abs(slope), 1e-300) ** 2, curve=ci,
                                   piece=int(c.piece[cell]), cell=cell, t=1.0 if end else 0.0,
                                   kind='end'))
     if not cands:
