@@ -182,7 +182,12 @@ class EstimatorNode(Node):
         self.pub_grip = self.create_publisher(WrenchStamped, 'grip_force', RELIABLE_10)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_10)
         rx = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(AccelChunk, 'accel', self._on_accel, qos_profile_sensor_data,
+        # sensor-data QoS (best effort, volatile) with a deeper history than the default 5:
+        # 2.5 s of 20 Hz chunks survive a busy moment (table rebuild) of this process
+        accel_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                               reliability=ReliabilityPolicy.BEST_EFFORT,
+                               durability=DurabilityPolicy.VOLATILE)
+        self.create_subscription(AccelChunk, 'accel', self._on_accel, accel_qos,
                                  callback_group=rx)
         self.create_subscription(MotorState, 'motor_state', self._on_motor, qos_profile_sensor_data,
                                  callback_group=rx)

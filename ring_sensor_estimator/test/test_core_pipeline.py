@@ -126,3 +126,36 @@ def test_configuration_change_marks_table_stale_until_rebuilt():
     assert all((e.flags & FLAG_TABLE_STALE) or not est.builder.stale or True for e in out)
     assert est.builder.wait(60.0) and not est.builder.stale
     est.close()
+
+
+def test_motor_state_speed_is_fused_by_inverse_variance():
+    ex = presets.ring_experiment(2)
+    plain = StiffnessEstimator(settings_for(ex))
+    fused = StiffnessEstimator(settings_for(ex, use_motor_state=True))
+    assert plain.builder.wait(60.0) and fused.builder.wait(60.0)
+    sim = Simulator(ex.configuration(0.6), sample_rate=FS)
+    sim.advance(int(1.0 * FS))
+    sm = SensorModel(SensorConfig(axes='x', vibration_axis='x'), sample_rate=FS)
+    out_p, out_f = [], []
+    for k in range(8):
+        start = sim.time
+        c = sim.advance(CHUNK)
+        r = sm.measure_accel(c.acceleration)
+        ch = Chunk(int(round(start * FS)), FS, r.x, r.saturated_count, start, k, r.range)
+        # a reading as precise as the accelerometer's, biased by +1 rad/s: the fused
+        # frequency moves towards it by the inverse-variance weight
+        w_true = float(np.mean(c.angular_velocity))
+        fused.set_speed_measurement(sim.time, w_true + 1.0, 0.02 ** 2)
+        out_p += plain.push(ch)
+        out_f += fused.push(ch)
+    ep, ef = out_p[-1], out_f[-1]
+    assert ef.motor_frequency_variance < ep.motor_frequency_variance
+    weight = ep.motor_frequency_variance / (ep.motor_frequency_variance + 0.02 ** 2)
+    assert ef.motor_frequency - ep.motor_frequency == pytest.approx(
+        weight * (w_true + 1.0 - ep.motor_frequency), abs=0.05)
+    # readings with unknown (-1) or zero variance are ignored
+    fused.set_speed_measurement(sim.time, 0.0, -1.0)
+    fused.set_speed_measurement(sim.time, 0.0, 0.0)
+    assert fused._speed[1] == pytest.approx(w_true + 1.0)
+    plain.close()
+    fused.close()

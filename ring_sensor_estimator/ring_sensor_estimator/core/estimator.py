@@ -207,9 +207,14 @@ class StiffnessEstimator:
         if tone.ok and s.use_motor_state and self._speed is not None:
             ts, ws, vs = self._speed
             if stamp - win.duration <= ts <= stamp + 1e-3:
-                v = 1.0 / (1.0 / tone.frequency_variance + 1.0 / vs)
-                tone.frequency = v * (tone.frequency / tone.frequency_variance + ws / vs)
-                tone.frequency_variance = v
+                # into the speed at the window's end when the sweep is tracked (the reading
+                # is the latest one), else into the window's mean speed
+                attr = ('frequency_end' if s.track_dynamics and np.isfinite(tone.frequency_end)
+                        else 'frequency')
+                w0, v0 = getattr(tone, attr), getattr(tone, attr + '_variance')
+                v = 1.0 / (1.0 / v0 + 1.0 / vs)
+                setattr(tone, attr, v * (w0 / v0 + ws / vs))
+                setattr(tone, attr + '_variance', v)
         if tone.ok:
             # the speed at the stamp (last sample) when the sweep is fitted, else the mean
             track = s.track_dynamics and np.isfinite(tone.frequency_end)

@@ -304,6 +304,7 @@ def refine_table(table, n_points=None):
         idx = np.unique(np.round(np.linspace(0, len(c.speed) - 1, n_points)).astype(int))
         ks, rw, ra, sp = [], [], [], []
         for i in idx:
+            time.sleep(0.002)        # yield the GIL: this runs beside a node's callbacks
             r = _ode_point(spec, c.stiffness[i], c.damping[i], c.system_mass[i], c.speed[i])
             if r is None:
                 continue
@@ -352,6 +353,7 @@ def _ode_point(spec, K, C, M, w0, block=0.2, max_time=3.0, rel_tol=2e-4):
     ws, last = [], None
     while True:
         o = sim.advance(nb)
+        time.sleep(0)                # let other threads (node callbacks) take the GIL
         ws.append((o.angle[-1] - o.angle[0]) / (o.t[-1] - o.t[0]))
         last = o
         if len(ws) >= 4:
