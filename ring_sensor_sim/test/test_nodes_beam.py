@@ -224,3 +224,35 @@ def test_services_start_stop_reset(ros_process, rclpy_node):
     assert call(rclpy_node, Trigger, f'{NODE}/start', Trigger.Request()).success
     wait_for(rclpy_node, lambda: truth.msgs[-1].stiffness == 2000.0, 10.0, 'ramp end')
     assert proc.alive(), proc.output()
+
+
+def test_diagnostics_rate_rtf_and_saturation(ros_process, rclpy_node):
+    """/diagnostics at 1 Hz reports the rate, a real-time factor near 1 and the
+    saturation the model predicts: at 250 N/m and 1.0 V the stationary vibration exceeds
+    the 1.5 g range, so the accelerometer clips at +-1.5 g."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from ring_sensor_sim.sensor import STANDARD_GRAVITY
+    e = presets.beam_experiment(1)
+    ss = stationary_speeds(e.configuration(250.0).replace(voltage=1.0))
+    assert ss.n_stable == 1
+    amp = ss.acceleration_amplitude[ss.stable][0]
+    assert amp > 1.2 * 1.5 * STANDARD_GRAVITY
+    proc = ros_process('ring_sensor_sim', 'beam_node', ros_args=[
+        '-p', 'voltage:=1.0', '-p', 'sensor.range_g:=1.5'])
+    diag = Recorder(rclpy_node, DiagnosticArray, '/diagnostics', RELIABLE)
+    accel = Recorder(rclpy_node, AccelChunk, '/accel', RELIABLE)
+    wait_for(rclpy_node, lambda: len(diag) >= 4, 20.0, '4 diagnostics messages')
+    last = diag.msgs[-1].status[0]
+    values = {kv.key: kv.value for kv in last.values}
+    assert 'beam_node' in last.name
+    assert float(values['real_time_factor']) == pytest.approx(1.0, abs=0.05)
+    assert float(values['measured_sample_rate [Hz]']) == pytest.approx(10_000.0, rel=0.05)
+    assert float(values['chunk_rate [1/s]']) == pytest.approx(20.0, rel=0.05)
+    assert int(values['saturated_count (last period)']) > 0
+    assert last.level == DiagnosticStatus.WARN and 'saturated' in last.message
+    late = accel.msgs[-5:]
+    assert all(c.saturated_count > 0 for c in late)
+    peak = max(max(abs(v) for v in c.z) for c in late)
+    assert peak == pytest.approx(1.5 * STANDARD_GRAVITY, rel=0.01)
+    assert late[-1].range == pytest.approx(1.5 * STANDARD_GRAVITY, rel=1e-6)
+    assert proc.alive(), proc.output()
