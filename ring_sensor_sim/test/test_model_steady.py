@@ -121,6 +121,28 @@ def test_hysteresis_of_slow_stiffness_sweep():
     assert K[K < band.min()][-1] < h.jumps_down[0] < band.min()
 
 
+def test_hysteresis_up_means_increasing_parameter_whatever_the_input_order():
+    # 'up' is the sweep towards larger values: giving the values descending (or shuffled)
+    # must not swap the branches
+    c = presets.beam_experiment(2).configuration(1000.0)
+    K = np.geomspace(100, 1e5, 120)
+    mp = steady_map(voltage=c.voltage, off_balance_mass=c.off_balance_mass,
+                    eccentricity=c.eccentricity, system_mass=c.system_mass, stiffness=K,
+                    damping=c.damping, max_roots=5)
+    multi = mp.n_stable >= 2
+    assert multi.sum() > 3
+    rng = np.random.default_rng(1)
+    for vals in (K[::-1], rng.permutation(K)):
+        h = hysteresis(c, 'stiffness', vals)
+        np.testing.assert_array_equal(h.values, K)
+        # coming from the soft side the up sweep stays on the upper branch in the band
+        np.testing.assert_allclose(h.up[multi], mp.highest_stable()[multi], rtol=1e-12)
+        np.testing.assert_allclose(h.down[multi], mp.lowest_stable()[multi], rtol=1e-12)
+    with pytest.raises(ModelParameterError) as ei:
+        hysteresis(c, 'stiffness', [1000.0, 1000.0])
+    assert ei.value.field == 'values'
+
+
 def test_slow_ode_sweep_follows_the_quasi_static_hysteresis():
     """A slow stiffness ramp up and back down through the Eq. 9 ODE traces both
     branches and jumps near the saddle-nodes of the energy balance."""

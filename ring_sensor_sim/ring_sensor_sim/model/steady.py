@@ -414,7 +414,7 @@ class Hysteresis:
     """Quasi-static slow sweep up then down of one parameter."""
 
     parameter: str
-    values: np.ndarray      # swept values (ascending order of the up sweep)
+    values: np.ndarray      # swept values, sorted ascending (the up sweep's order)
     up: np.ndarray          # rad/s, speed on the up sweep
     down: np.ndarray        # rad/s, speed on the down sweep (same value order)
     jumps_up: np.ndarray    # values where the up sweep jumps (> jump_threshold relative)
@@ -447,13 +447,20 @@ def hysteresis(config: Configuration, parameter: str, values, start_speed: Optio
     'off_balance_mass', 'eccentricity') over ``values`` up then back down, following the
     stable branch of the averaged speed equation (Sommerfeld jumps where it disappears).
 
-    The up sweep starts from ``start_speed`` (default: rest, i.e. the lowest stable root)."""
+    The up sweep runs in the direction of increasing ``parameter`` and starts from
+    ``start_speed`` (default: rest, i.e. the lowest stable root); the down sweep returns.
+    ``values`` may come in any order: they are sorted ascending (duplicates dropped) and
+    ``Hysteresis.values`` holds the sorted values that ``up`` and ``down`` refer to."""
     allowed = ('stiffness', 'voltage', 'damping', 'system_mass', 'off_balance_mass', 'eccentricity')
     if parameter not in allowed:
         raise ModelParameterError('parameter', parameter, 'one of ' + ', '.join(allowed))
     vals = np.asarray(values, dtype=float).ravel()
+    if not np.all(np.isfinite(vals)):
+        raise ModelParameterError('values', values, 'finite numbers')
+    # 'up' means increasing parameter: a descending input must not swap the branches
+    vals = np.unique(vals)
     if vals.size < 2:
-        raise ModelParameterError('values', values, 'at least 2 values')
+        raise ModelParameterError('values', values, 'at least 2 distinct values')
     base = {k: getattr(config, k) for k in ('voltage', 'off_balance_mass', 'eccentricity',
                                             'system_mass', 'stiffness', 'damping')}
     base[parameter] = vals
