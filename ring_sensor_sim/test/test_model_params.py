@@ -70,6 +70,20 @@ def test_invalid_motor_and_replace_validates():
         Configuration(voltage='abc')
 
 
+def test_motor_without_speed_damping_is_rejected():
+    # nu = 0 and Kb = 0 with Kt > 0: the torque line never falls, the free speed
+    # V Kt/R / (nu + Kb Kt/R) is infinite, there is no stationary speed
+    with pytest.raises(ModelParameterError) as ei:
+        MotorParams(viscous_friction=0.0, back_emf_constant=0.0)
+    assert ei.value.field == 'viscous_friction' and '> 0' in ei.value.allowed
+    with pytest.raises(ModelParameterError):
+        Configuration(motor=MotorParams().replace(viscous_friction=0.0, back_emf_constant=0.0))
+    # either term alone gives a finite free speed; Kt = 0 (no torque at all) stays allowed
+    assert math.isfinite(MotorParams(viscous_friction=0.0).free_speed(1.0))
+    assert math.isfinite(MotorParams(back_emf_constant=0.0).free_speed(1.0))
+    MotorParams(back_emf_constant=0.0, torque_constant=0.0, viscous_friction=0.0)
+
+
 def test_configuration_derived_quantities():
     c = Configuration(off_balance_mass=1e-3, eccentricity=2e-3, system_mass=19e-3,
                       stiffness=2000.0, damping=0.5)

@@ -123,6 +123,15 @@ class MotorParams:
         _check('viscous_friction', self.viscous_friction, 0.0, 1.0, unit='N m s/rad')
         _check('resistance', self.resistance, 0.0, 1e6, lo_open=True, unit='ohm')
         _check('rotor_inertia', self.rotor_inertia, 0.0, 1.0, lo_open=True, unit='kg m^2')
+        # a driving motor (Kt > 0) needs a falling torque-speed line, else its free speed
+        # V Kt/R / (nu + Kb Kt/R) is infinite and no stationary speed exists. Kt = 0 (the
+        # torque removed entirely, e.g. energy-conservation checks) stays allowed.
+        if self.torque_constant > 0.0 and not (self.speed_damping() > 0.0):
+            raise ModelParameterError(
+                'viscous_friction', self.viscous_friction,
+                'value > 0 N m s/rad when back_emf_constant = 0 and torque_constant > 0',
+                'nu + Kb Kt/R = 0: the free speed would be infinite; set viscous_friction '
+                'or back_emf_constant > 0')
         return self
 
     def replace(self, **changes) -> 'MotorParams':
