@@ -150,10 +150,8 @@ class SimNode(Node):
         self._chunks_total = 0
         self._lag_max = 0
         fs = self._rig.sample_rate
-        # real time: a tick every half chunk (<= 25 ms); work is derived from the monotonic
-        # clock, so late or early ticks only shift when a due chunk goes out, never the data
-        period = 0.0005 if self._mode == 'fast' else min(0.025, 0.5 * self._rig.chunk_duration)
-        self._timer = self.create_timer(period, self._tick)
+        self._timer = None
+        self._make_timer()
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
             f'{self.kind} rig: {fs:g} Hz, {self._rig.chunk_size} samples/chunk, state '
@@ -299,9 +297,28 @@ class SimNode(Node):
                       'chunks': 0, 'sat': 0}
 
     def _repace(self):
-        """Restart the fast-mode pacing origin (after a change of the speed limit)."""
+        """Restart the fast-mode pacing origin and tick (after a change of the speed limit)."""
         self._mono0 = time.monotonic()
         self._pace_index0 = self._rig.sample_index
+        self._make_timer()
+
+    def _make_timer(self):
+        """Production timer. A tick every half chunk of wall time (<= 25 ms): in real time,
+        or in fast mode with a speed limit (chunk / limit); unlimited fast mode ticks
+        continuously. The work is derived from the monotonic clock, so late or early
+        ticks only shift when a due chunk goes out, never the data."""
+        chunk = self._rig.chunk_duration
+        if self._mode == 'real_time':
+            period = min(0.025, 0.5 * chunk)
+        elif self._rtf_limit > 0:
+            period = max(0.0005, min(0.025, 0.5 * chunk / self._rtf_limit))
+        else:
+            period = 0.0005
+        if self._timer is not None:
+            if abs(self._timer.timer_period_ns - period * 1e9) < 1:
+                return
+            self.destroy_timer(self._timer)
+        self._timer = self.create_timer(period, self._tick)
 
     def _due_samples(self, now: float) -> int:
         fs = self._rig.sample_rate
