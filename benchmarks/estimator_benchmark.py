@@ -249,10 +249,14 @@ def bench_dds(seconds):
             except Exception:
                 os.killpg(p.pid, signal.SIGKILL)
     if lat:
-        lat = np.array(lat[20:] or lat)
-        line(f'DDS: last sample -> estimate received (n={lat.size})',
-             f'{1e3 * np.median(lat):.0f} / {1e3 * np.percentile(lat, 99):.0f} ms', '<= 100 ms',
-             '(median / p99; includes waiting for the chunk)', np.percentile(lat, 99) <= 0.1)
+        lat = np.array(lat)
+        steady = lat[100:] if lat.size > 200 else lat    # after the startup table rebuilds (5 s)
+        line(f'DDS: last sample -> estimate, steady (n={steady.size})',
+             f'{1e3 * np.median(steady):.0f} / {1e3 * np.percentile(steady, 99):.0f} ms', '<= 100 ms',
+             '(median / p99; incl. waiting for the chunk)', np.percentile(steady, 99) <= 0.1)
+        line(f'DDS: same, incl. the first 5 s (n={lat.size})',
+             f'{1e3 * np.median(lat):.0f} / {1e3 * np.max(lat):.0f} ms', '', '(median / max: the '
+             'ODE table refinement competes for the GIL)')
     else:
         print('  DDS: no valid estimates received')
 

@@ -48,7 +48,7 @@ from ring_sensor_sim.model import MotorParams, ModelParameterError
 from .core.estimator import EstimatorSettings, StiffnessEstimator
 from .core.flags import flag_names
 from .core.grip import Calibration, CalibrationError
-from .core.inversion import InversionConfig
+from .core.inversion import InversionConfig, TableBuilder
 from .core.window import Chunk
 
 RELIABLE_10 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -167,7 +167,9 @@ class EstimatorNode(Node):
         self._check_value('model', self._values['model'])
         settings = settings_from(self._values)
         cal = self._load_calibration(self._values['calibration_file'])
-        self.est = StiffnessEstimator(settings, calibration=cal)
+        # tables are computed in a spawned process: no GIL contention with the data path
+        self.est = StiffnessEstimator(settings, calibration=cal,
+                                      builder=TableBuilder(use_process=True))
 
         self._queue = queue.Queue(maxsize=int(self._values['queue_size']))
         self._config_q = []

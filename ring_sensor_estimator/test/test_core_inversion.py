@@ -258,3 +258,13 @@ def test_two_stage_builder_serves_energy_balance_first_then_refined():
     assert tb.wait(60.0)                 # the energy-balance table, quickly
     assert tb.wait(120.0, refined=True) and tb.refined and not tb.stale
     tb.close()
+
+
+def test_table_builder_in_a_separate_process_gives_the_same_table():
+    spec = TableSpec(kind='ring', n_points=201, ode_points=11)
+    tb = TableBuilder(use_process=True)
+    tb.request(spec)
+    assert tb.wait(180.0, refined=True) and tb.refined and not tb.stale
+    local = build_table(spec)
+    np.testing.assert_allclose(tb.table.curves[0].speed, local.curves[0].speed, rtol=1e-12)
+    tb.close()

@@ -587,8 +587,13 @@ class TableBuilder:
     failed build (the previous table stays in use and ``stale`` stays True).
     """
 
-    def __init__(self, builder=build_table, on_ready=None):
+    def __init__(self, builder=build_table, on_ready=None, use_process=False):
+        """``use_process``: compute the (default) tables in a separate spawned process, so
+        the numerical work never competes with the caller's threads for the GIL (the
+        node's data path); results come back pickled."""
         self._builder = builder
+        self._use_process = bool(use_process) and builder is build_table
+        self._pool = None
         self._on_ready = on_ready
         self._lock = threading.Condition()
         self._wanted = None
@@ -643,7 +648,10 @@ class TableBuilder:
                 self._building = spec
             two_stage = self._builder is build_table and spec.ode_points
             try:
-                table = build_table(spec, refine=False) if two_stage else self._builder(spec)
+                if self._use_process:
+                    table = self._in_process(build_table, spec, not two_stage)
+                else:
+                    table = build_table(spec, refine=False) if two_stage else self._builder(spec)
             except Exception as exc:           # reported through .error, never raised in a callback
                 with self._lock:
                     self.error = exc
@@ -659,7 +667,8 @@ class TableBuilder:
                     if self._closed or self._wanted != spec:
                         continue
                 try:
-                    refined = refine_table(table)
+                    refined = (self._in_process(refine_table, table) if self._use_process
+                               else refine_table(table))
                 except Exception as exc:
                     with self._lock:
                         self.refine_error = exc
@@ -668,6 +677,14 @@ class TableBuilder:
                     current = self._wanted == spec
                 if current:
                     self._publish(refined)
+
+    def _in_process(self, fn, *args):
+        if self._pool is None:
+            import concurrent.futures
+            import multiprocessing
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=1, mp_context=multiprocessing.get_context('spawn'))
+        return self._pool.submit(fn, *args).result()
 
     def _publish(self, table):
         with self._lock:
@@ -712,6 +729,9 @@ class TableBuilder:
             th = self._thread
         if th is not None:
             th.join(timeout)
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
 
 
 def spec_replace(spec, **changes):
