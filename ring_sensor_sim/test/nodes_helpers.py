@@ -24,10 +24,13 @@ class Recorder:
 
     def __init__(self, node, msg_type, topic, qos=RELIABLE):
         self.msgs = []
+        self.rx = []          # receive time [s], ROS (system) clock of the test node
+        self._clock = node.get_clock()
         self.sub = node.create_subscription(msg_type, topic, self._cb, qos)
 
     def _cb(self, msg):
         self.msgs.append(msg)
+        self.rx.append(self._clock.now().nanoseconds * 1e-9)
 
     def __len__(self):
         return len(self.msgs)

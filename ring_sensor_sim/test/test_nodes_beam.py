@@ -255,4 +255,11 @@ def test_diagnostics_rate_rtf_and_saturation(ros_process, rclpy_node):
     peak = max(max(abs(v) for v in c.z) for c in late)
     assert peak == pytest.approx(1.5 * STANDARD_GRAVITY, rel=0.01)
     assert late[-1].range == pytest.approx(1.5 * STANDARD_GRAVITY, rel=1e-6)
+    # real time without drift: a chunk arrives shortly after its last sample's time
+    # (<= one 25 ms tick + delivery), early in the run as late in it
+    lag = np.array([rx - (stamp_s(c.header.stamp) + len(c.z) / c.sample_rate)
+                    for c, rx in zip(accel.msgs, accel.rx)])
+    assert np.all(lag > -0.005), lag.min()
+    assert np.median(lag[:20]) < 0.06 and np.median(lag[-20:]) < 0.06, (lag[:20], lag[-20:])
+    _check_contiguous(accel.msgs, 10_000.0)
     assert proc.alive(), proc.output()
