@@ -124,7 +124,11 @@ def test_ambiguity_reported_near_the_dip_and_resolved_by_continuity():
     r_sub = invert(table, w, 0.01, 0.5 * (a_lo + a_hi), 0.01, prior=prior_sub, time_now=0.05)
     assert not (r_sub.flags & FLAG_AMBIGUOUS)
     assert r_sub.stiffness == pytest.approx(ks[1], abs=1.0)
-    assert r_sub.branch == BRANCH_SUBCRITICAL or r_sub.stiffness > ks[0]
+    # the branch label follows the natural frequency sqrt(K / (M + m)) at the solution
+    M = ex.ring.system_mass + ex.off_balance_mass
+    wn = np.sqrt(r_sub.stiffness / M)
+    assert r_sub.natural_frequency == pytest.approx(wn, rel=1e-3)
+    assert r_sub.branch == (BRANCH_SUBCRITICAL if w < wn else BRANCH_SUPERCRITICAL)
     prior_sup = Prior(stiffness=ks[0] - 20.0, variance=25.0, time=0.0, curve=0,
                       piece=int(c.piece[np.searchsorted(c.stiffness, ks[0]) - 1]), speed=w * 1.01)
     r_sup = invert(table, w, 0.01, 0.5 * (a_lo + a_hi), 0.01, prior=prior_sup, time_now=0.05)

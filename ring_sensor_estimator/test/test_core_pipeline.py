@@ -117,14 +117,29 @@ def test_stiffness_step_converges_within_half_a_second(ring2):
 
 
 def test_configuration_change_marks_table_stale_until_rebuilt():
+    import threading
+    from ring_sensor_estimator.core.inversion import TableBuilder, build_table
+    gate = threading.Event()
+    gate.set()
+
+    def gated(spec):
+        assert gate.wait(30.0)
+        return build_table(spec, refine=False)
+
     ex = presets.ring_experiment(2)
-    est = StiffnessEstimator(settings_for(ex))
+    est = StiffnessEstimator(settings_for(ex, ode_points=0), builder=TableBuilder(builder=gated))
     assert est.builder.wait(60.0)
+    out, _ = run(ex, 0.5, 0.3, est, settle=0.5)
+    assert out and not any(e.flags & FLAG_TABLE_STALE for e in out)
+    gate.clear()                                   # the next build blocks
     est.configure(est.settings.replace(voltage=0.8))
-    out, _ = run(ex, 0.5, 0.3, est, settle=0.2)
-    # the builder runs in the background; estimates while it was stale say so
-    assert all((e.flags & FLAG_TABLE_STALE) or not est.builder.stale or True for e in out)
+    assert est.builder.stale                       # configure() returned without the table
+    out, _ = run(ex, 0.5, 0.3, est, settle=0.5, t0=10.0)
+    assert out and all(e.flags & FLAG_TABLE_STALE and not e.valid for e in out)
+    gate.set()
     assert est.builder.wait(60.0) and not est.builder.stale
+    out, _ = run(presets.ring_experiment(2), 0.5, 0.3, est, settle=0.5, t0=20.0)
+    assert not any(e.flags & FLAG_TABLE_STALE for e in out)
     est.close()
 
 
