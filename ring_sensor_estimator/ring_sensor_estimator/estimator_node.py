@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 import rclpy
+import rclpy.exceptions
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -526,7 +527,9 @@ def main(args=None):
     try:
         try:
             node = EstimatorNode()
-        except (ValueError, ModelParameterError, CalibrationError) as e:
+        except (ValueError, ModelParameterError, CalibrationError,
+                rclpy.exceptions.InvalidParameterValueException,
+                rclpy.exceptions.InvalidParameterTypeException) as e:
             rclpy.logging.get_logger('estimator_node').fatal(f'bad parameter: {e}')
             code = 2
             return code

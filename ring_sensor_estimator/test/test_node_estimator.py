@@ -180,3 +180,12 @@ def test_source_parameter_events_are_followed(ros_process, rclpy_node):
     truth_k = 26.0 + 0.6 * (5016.1 - 26.0)
     for e in late:
         assert abs(e.stiffness - truth_k) <= 3 * math.sqrt(e.stiffness_variance) + 0.01 * truth_k
+
+
+@pytest.mark.parametrize('arg,field', [('voltage:=-3.0', 'voltage'), ('model:=finger', 'model'),
+                                       ('calibration_file:=/nonexistent.yaml', 'calibration_file')])
+def test_bad_startup_parameters_exit_2_naming_the_field(ros_process, arg, field):
+    proc = ros_process('ring_sensor_estimator', 'estimator_node', ros_args=['-p', arg])
+    rc = proc.proc.wait(timeout=30)
+    assert rc == 2
+    assert field in proc.output() and 'bad parameter' in proc.output()
