@@ -17,6 +17,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- calibrate reads bags with rosbags (PyPI, in the venv; no rosdep key) -->
 
   <test_depend>python3-pytest</test_depend>
 
