@@ -256,7 +256,7 @@ def bench_dds(seconds):
              '(median / p99; incl. waiting for the chunk)', np.percentile(steady, 99) <= 0.1)
         line(f'DDS: same, incl. the first 5 s (n={lat.size})',
              f'{1e3 * np.median(lat):.0f} / {1e3 * np.max(lat):.0f} ms', '', '(median / max: the '
-             'ODE table refinement competes for the GIL)')
+             'startup table builds compete for the 2 cores)')
     else:
         print('  DDS: no valid estimates received')
 
