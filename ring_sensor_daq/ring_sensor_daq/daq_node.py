@@ -31,9 +31,11 @@ import time
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from lifecycle_msgs.msg import Transition
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy,
                        qos_profile_sensor_data)
@@ -171,6 +173,7 @@ def float32_array(values):
 class DaqNode(LifecycleNode):
     def __init__(self, **kwargs):
         super().__init__('daq_node', **kwargs)
+        self._guard_change_state_service()
         for name, (default, ptype, desc, rng, structural) in PARAMETERS.items():
             d = ParameterDescriptor(name=name, type=ptype, description=desc +
                                     (' (structural: change while unconfigured)' if structural
@@ -208,6 +211,52 @@ class DaqNode(LifecycleNode):
             self.autostart_timer = self.create_timer(self._p('reconnect.max_backoff'),
                                                      self._autostart)
             self._autostart()
+
+    # ------------------------------------------------------------------ ChangeState guard
+    # rclpy 7.1.x (Jazzy) answers a ChangeState request for a transition the current state
+    # does not have (e.g. activate while unconfigured) by raising RCLError 'Transition is
+    # not registered' out of the service callback, which ends rclpy.spin and the process
+    # (ros2/rclpy#1209, fixed upstream by #1319). The node's own service callback is
+    # replaced by one that checks the request against the available transitions first and
+    # answers success=False, then runs the transition through the public trigger_* API.
+    _TRIGGERS = {
+        Transition.TRANSITION_CONFIGURE: 'trigger_configure',
+        Transition.TRANSITION_CLEANUP: 'trigger_cleanup',
+        Transition.TRANSITION_ACTIVATE: 'trigger_activate',
+        Transition.TRANSITION_DEACTIVATE: 'trigger_deactivate',
+        Transition.TRANSITION_UNCONFIGURED_SHUTDOWN: 'trigger_shutdown',
+        Transition.TRANSITION_INACTIVE_SHUTDOWN: 'trigger_shutdown',
+        Transition.TRANSITION_ACTIVE_SHUTDOWN: 'trigger_shutdown',
+    }
+
+    def _guard_change_state_service(self):
+        srv = getattr(self, '_service_change_state', None)
+        if srv is None or not hasattr(self, '_state_machine'):
+            raise RuntimeError('daq_node: this rclpy has no LifecycleNode._service_change_state/'
+                               '_state_machine; review the ChangeState guard (rclpy#1209)')
+        srv.callback = self._on_change_state
+
+    def _on_change_state(self, req, resp):
+        state_id, state_label = self._state_machine.current_state
+        available = {t[0]: t[1] for t in self._state_machine.available_transitions}
+        tid, label = req.transition.id, req.transition.label
+        if label:      # like rclpy: a label, when given, selects the transition
+            tid = next((i for i, lab in available.items() if lab == label), None)
+        if tid not in available or tid not in self._TRIGGERS:
+            asked = f'{label!r}' if label else f'id {req.transition.id}'
+            self.get_logger().warn(
+                f'change_state: transition {asked} is not available in state {state_label!r} '
+                f'(available: {", ".join(f"{lab} ({i})" for i, lab in available.items())})')
+            resp.success = False
+            return resp
+        try:
+            ret = getattr(self, self._TRIGGERS[tid])()
+        except _rclpy.RCLError as exc:     # belt and braces: never let it end spin
+            self.get_logger().error(f'change_state: transition {tid} failed: {exc}')
+            resp.success = False
+            return resp
+        resp.success = ret == TransitionCallbackReturn.SUCCESS
+        return resp
 
     def _autostart(self):
         if self._state == 'unconfigured':

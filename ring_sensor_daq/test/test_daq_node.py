@@ -157,6 +157,41 @@ def test_lifecycle_through_change_state(ros_process, rclpy_node, replay_csv):
     assert proc.alive()
 
 
+def test_invalid_transitions_are_refused_and_the_node_keeps_running(ros_process, rclpy_node,
+                                                                   replay_csv):
+    """A transition the current state does not have (by id or by label) is answered
+    success=False; the process stays up and valid transitions still work (rclpy 7.1.x
+    raised RCLError 'Transition is not registered' out of spin and the node died)."""
+    path, _ = replay_csv
+    ns = '/it'
+    proc = ros_process('ring_sensor_daq', 'daq_node', ros_args=[
+        '-r', f'__ns:={ns}', '-p', 'backend:=replay', '-p', f'replay.file:={path}',
+        '-p', 'sample_rate:=0.0'])
+    c = Client(rclpy_node, ns)
+    by_label = ChangeState.Request(transition=Transition(label='activate'))
+    for tid in (Transition.TRANSITION_ACTIVATE, Transition.TRANSITION_DEACTIVATE,
+                Transition.TRANSITION_CLEANUP, Transition.TRANSITION_ACTIVE_SHUTDOWN,
+                Transition.TRANSITION_ON_CONFIGURE_SUCCESS, 99):
+        assert not c.transition(tid), tid
+        assert proc.alive(), (tid, proc.output())
+        assert c.state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert not c.call(c.change, by_label).success
+    assert not c.call(c.change, ChangeState.Request(
+        transition=Transition(label='no_such_transition'))).success
+    assert c.transition(Transition.TRANSITION_CONFIGURE)
+    assert not c.transition(Transition.TRANSITION_CONFIGURE)        # already configured
+    assert not c.transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
+    assert c.state() == State.PRIMARY_STATE_INACTIVE
+    assert c.call(c.change, by_label).success                       # label of a valid one
+    assert c.state() == State.PRIMARY_STATE_ACTIVE
+    assert not c.transition(Transition.TRANSITION_CLEANUP)          # active: not allowed
+    assert c.transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
+    assert c.state() == State.PRIMARY_STATE_FINALIZED
+    assert not c.transition(Transition.TRANSITION_CONFIGURE)
+    assert proc.alive(), proc.output()
+    assert 'not available' in proc.output()                          # logged with the reason
+
+
 def test_parameters_are_validated_and_applied_live(ros_process, rclpy_node, replay_csv):
     path, volts = replay_csv
     ns = '/pv'
