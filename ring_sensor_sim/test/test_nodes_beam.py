@@ -6,11 +6,9 @@ in about 0.2 s, thesis Figure 11) or exact where the schedule defines the value.
 """
 
 import math
-import time
 
 import numpy as np
 import pytest
-from rcl_interfaces.msg import SetParametersResult  # noqa: F401  (documents the reply type)
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 

@@ -27,14 +27,15 @@ from typing import Dict, List
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import WrenchStamped
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy,
                        qos_profile_sensor_data)
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
@@ -138,7 +139,7 @@ class SimNode(Node):
         if preset:
             self._rig.load_preset(preset, start=True)
 
-        self.done = rclpy.task.Future()
+        self.done = Future()
         self._total_samples = (int(round(self._duration * self._rig.sample_rate))
                                if self._duration > 0 else None)
         self._fs_frac = Fraction(self._rig.sample_rate)   # exact: stamps in integer ns
@@ -359,7 +360,7 @@ class SimNode(Node):
     def _finish(self):
         for pub in self._reliable_publishers():
             try:
-                pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+                pub.wait_for_all_acked(Duration(seconds=2.0))
             except Exception:  # noqa: BLE001 - best effort at shutdown
                 pass
         self._publish_diagnostics()
