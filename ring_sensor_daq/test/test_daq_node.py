@@ -311,8 +311,10 @@ def test_serial_device_loss_is_diagnosed_and_recovered(ros_process, rclpy_node, 
     finally:
         emu.stop()
     stats = emu.summary()
-    # the motor voltage was sent at activation and again after the re-plug
-    assert stats['commands'].count(1.2) >= 1
+    # the motor voltage was sent at activation and again after the re-plug: one command
+    # per attach (the emulator records every 'V' line it receives, in order)
+    assert stats['unplugs'] >= 1
+    assert stats['commands'].count(1.2) >= 2, stats['commands']
 
 
 def test_autostart_waits_for_the_device_then_publishes(ros_process, rclpy_node, tmp_path):
