@@ -114,6 +114,10 @@ SHARED = ('voltage', 'off_balance_mass', 'eccentricity', 'system_mass', 'motor.b
           'motor.rotor_inertia', 'full_scale_force')
 
 
+#: [s] how long estimates wait (flagged TABLE_STALE) for the source's configuration
+SYNC_TIMEOUT = 10.0
+
+
 def _to_time(seconds):
     sec = math.floor(seconds)
     nsec = int(round((seconds - sec) * 1e9))
@@ -200,6 +204,7 @@ class EstimatorNode(Node):
 
         self._source = self._values['source_node']
         self._source_synced = not self._source
+        self._sync_t0 = time.monotonic()
         if self._source:
             if not self._source.startswith('/'):
                 raise ValueError(f"source_node: {self._source!r} not allowed (fully qualified "
@@ -274,8 +279,19 @@ class EstimatorNode(Node):
     # ------------------------------------------------------------ source following
     def _sync_source(self):
         """Read the source's shared parameters once (list first: GetParameters fails as a
-        whole if one name is not declared by the source)."""
-        if self._source_synced or getattr(self, '_sync_future', None) is not None:
+        whole if one name is not declared by the source). If the source does not answer
+        within ``SYNC_TIMEOUT`` s, continue with this node's own parameters (warned), still
+        following its parameter events if it appears later."""
+        if self._source_synced:
+            return
+        if time.monotonic() - self._sync_t0 > SYNC_TIMEOUT:
+            self.get_logger().warning(
+                f'{self._source} did not answer within {SYNC_TIMEOUT:g} s: using this node\'s '
+                'own configuration parameters')
+            self._source_synced = True
+            self._sync_timer.cancel()
+            return
+        if getattr(self, '_sync_future', None) is not None:
             return
         if not self._pclient.services_are_ready():
             return
@@ -426,6 +442,11 @@ class EstimatorNode(Node):
         m.branch = int(e.branch)
         m.valid = bool(e.valid)
         m.flags = int(e.flags)
+        if not self._source_synced:
+            # the source's configuration is not known yet: the table may be for the wrong
+            # motor/body, so say so (FLAG_TABLE_STALE) until the startup sync is done
+            m.flags |= StiffnessEstimate.FLAG_TABLE_STALE
+            m.valid = False
         self.pub_est.publish(m)
         if self.est.settings.model == 'ring':
             w = WrenchStamped()
