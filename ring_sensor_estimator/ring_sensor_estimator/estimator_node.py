@@ -102,6 +102,9 @@ PARAMS = {
                             '(branch disambiguation)', (0.0, 10.0), False),
     'max_stiffness_rate': (_D, 30000.0, '[N/m/s] fastest plausible stiffness change (continuity '
                            'prior)', (1.0, 1e9), False),
+    'stamp_tolerance': (_D, 0.02, '[s] allowed disagreement of a chunk stamp with the sample '
+                        'clock before it counts as a discontinuity (FLAG_GAP); raise it for a '
+                        'DAQ stamped with a jittery host clock', (1e-4, 10.0), False),
     'grip_frame_id': (_S, '', 'frame of the grip_force wrench ("" = the accelerometer frame)',
                       None, False),
     'queue_size': (_I, 200, '[chunks] worker queue; overflow drops the oldest chunk (counted, '
@@ -149,6 +152,7 @@ def settings_from(values, base=None):
         table_points=int(values['table_points']), ode_points=int(values['ode_points']),
         sensor_range=float(values['sensor_range']), use_motor_state=bool(values['use_motor_state']),
         track_dynamics=bool(values['track_dynamics']),
+        stamp_tolerance=float(values['stamp_tolerance']),
         inversion=inv)
     s.validate()
     s.table_spec().validate()
