@@ -43,7 +43,7 @@ from ring_sensor_msgs.msg import AccelChunk, MotorState
 from ring_sensor_sim.model import presets as _presets
 
 from .conversion import (AXES, AxisCalibration, ConversionConfig, ConversionError, Converter,
-                         MMA7361L_SENSITIVITY, MMA7361L_ZERO_G)
+                         MMA7361L_SENSITIVITY, MMA7361L_ZERO_G, nominal_sensitivity)
 from .device import Backoff, DeviceError, DeviceStreamer, make_device
 from .timing import Timeline
 
@@ -306,7 +306,9 @@ class DaqNode(LifecycleNode):
         try:
             self._conversion_config(v).validate()
         except ConversionError as exc:
-            errors.append(str(exc))
+            if not (exc.field == 'accel_range_g' and
+                    any(e.startswith('accel_range_g=') for e in errors)):   # said once
+                errors.append(str(exc))
         return errors
 
     def _on_set_parameters(self, params):
@@ -340,7 +342,7 @@ class DaqNode(LifecycleNode):
         rng = float(v['accel_range_g'])
         cal = {}
         for a in AXES:
-            sens = v[f'{a}.sensitivity'] or MMA7361L_SENSITIVITY.get(rng, 0.206)
+            sens = v[f'{a}.sensitivity'] or nominal_sensitivity(rng)   # ConversionError
             cal[a] = AxisCalibration(float(v[f'{a}.zero_g_offset']), float(sens))
         return ConversionConfig(axes=tuple(v['axes']), calibration=cal,  # 'xz' -> ('x', 'z')
                                 vibration_axis=v['vibration_axis'], accel_range_g=rng,

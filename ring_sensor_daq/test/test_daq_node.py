@@ -22,7 +22,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # 
 from ring_sensor_msgs.msg import AccelChunk, MotorState  # noqa: E402
 
 from ring_sensor_conftest import spin_until  # noqa: E402
-from ring_sensor_daq.conversion import STANDARD_GRAVITY  # noqa: E402
+from ring_sensor_daq.conversion import STANDARD_GRAVITY, ConversionError  # noqa: E402
 from ring_sensor_daq.emulator import sine_accel  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -222,6 +222,27 @@ def test_parameters_are_validated_and_applied_live(ros_process, rclpy_node, repl
     expect = (volts[idx:idx + len(late.z)] - 1.75) / SENS6 * STANDARD_GRAVITY
     np.testing.assert_allclose(np.asarray(late.z), expect, rtol=1e-6, atol=1e-5)
     assert spin_until(rclpy_node, lambda: c.motor and c.motor[-1].voltage == 2.5, 5)
+
+
+def test_default_sensitivity_is_the_data_sheet_value_of_the_range(rclpy_node):
+    """x/y/z.sensitivity 0 = the MMA7361L data-sheet value of accel_range_g (800 mV/g at
+    1.5 g, 206 mV/g at 6 g); a range without one is an error, never a silent 206 mV/g."""
+    from ring_sensor_daq.daq_node import DaqNode
+    node = DaqNode()
+    try:
+        v = node._values()
+        for rng, sens in ((1.5, 0.800), (6.0, SENS6)):
+            cfg = node._conversion_config(dict(v, accel_range_g=rng))
+            for axis in 'xyz':
+                assert cfg.calibration[axis].sensitivity == pytest.approx(sens, rel=1e-12)
+        cfg = node._conversion_config(dict(v, accel_range_g=6.0, **{'y.sensitivity': -0.21}))
+        assert cfg.calibration['y'].sensitivity == -0.21         # a calibration wins
+        with pytest.raises(ConversionError, match='accel_range_g'):
+            node._conversion_config(dict(v, accel_range_g=3.0))
+        errors = node._validate(dict(v, accel_range_g=3.0))
+        assert len(errors) == 1 and 'accel_range_g' in errors[0], errors
+    finally:
+        node.destroy_node()
 
 
 def test_configure_fails_clearly_without_device(ros_process, rclpy_node, tmp_path):
