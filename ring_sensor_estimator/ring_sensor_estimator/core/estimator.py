@@ -258,7 +258,7 @@ class StiffnessEstimator:
             e.branch = inv.branch
             clean = not (inv.flags & (FLAG_AMBIGUOUS | FLAG_OUT_OF_RANGE | FLAG_NO_SIGNAL))
             if clean and not (flags & FLAG_TABLE_STALE) and np.isfinite(inv.stiffness_variance):
-                self._prior = inv.prior(stamp, tone.frequency)
+                self._prior = inv.prior(stamp, w_inv)
             if self.grip is not None and np.isfinite(inv.stiffness):
                 g = self.grip.from_stiffness(inv.stiffness, inv.stiffness_variance)
                 flags |= g.flags
@@ -273,7 +273,7 @@ class StiffnessEstimator:
             f, v = self.calibration.force(wq, tone.amplitude, vq, tone.amplitude_variance)
             e.grip_force, e.grip_force_variance = f, v
             flags |= FLAG_CALIBRATED
-            if not self.calibration.in_range(tone.frequency, tone.amplitude):
+            if not self.calibration.in_range(wq, tone.amplitude):
                 flags |= FLAG_OUT_OF_RANGE
         e.flags = int(flags)
         e.valid = bool(tone.ok and np.isfinite(e.stiffness) and is_valid(flags))
