@@ -258,3 +258,23 @@ def test_parameter_table_is_complete_and_consistent():
         for p in parameter_specs(kind):
             assert p.description and (p.kind in ('str', 'bool') or p.lo is not None)
             p.check(p.default)         # defaults are valid
+
+
+def test_explicit_damping_and_repeating_schedule():
+    """Damping given per breakpoint overrides damping_mode (linear between knots); a
+    repeating step schedule cycles with period times[-1] + hold_last."""
+    rig = BeamRig(IDEAL, sample_rate=1000.0, chunk_size=50)
+    rig.load_schedule([0.0, 1.0], stiffness=[1000.0, 1000.0], damping=[0.5, 1.5],
+                      interpolation='linear')
+    chunks = list(rig.run(1.0))
+    t = _cat(chunks, 'truth', 't')
+    assert np.allclose(_cat(chunks, 'truth', 'damping'), 0.5 + t, rtol=1e-12)
+    rig = BeamRig(IDEAL, sample_rate=1000.0, chunk_size=70)
+    rig.load_schedule([0.0, 1.0], stiffness=[500.0, 1000.0], repeat=True, hold_last=1.0)
+    chunks = list(rig.run(5.0))
+    K = _cat(chunks, 'sim', 'stiffness')
+    ts = np.arange(K.size) / 1000.0
+    assert np.array_equal(K, np.where(np.mod(np.arange(K.size), 2000) < 1000, 500.0, 1000.0))
+    p = rig.progress()
+    assert p.repeat and p.cycle == 2 and p.running and p.elapsed == pytest.approx(1.0)
+    assert ts[-1] == pytest.approx(4.999)
