@@ -162,8 +162,18 @@ def test_invalid_parameters_rejected_streaming_continues(ros_process, rclpy_node
     # after the reply
     ts = stamp_s(first_new.header.stamp)
     assert t_req - 0.05 - 0.025 - 0.005 <= ts <= t_resp + 0.005, (t_req, ts, t_resp)
-    res = set_parameters(rclpy_node, NODE, {'voltage': 1.0})
+    res = set_parameters(rclpy_node, NODE, {'voltage': 1})       # an integer for a double
     assert res[0].successful, res[0].reason
+    # descriptors: units in the description, ranges, read-only structure
+    from rcl_interfaces.srv import DescribeParameters
+    d = call(rclpy_node, DescribeParameters, f'{NODE}/describe_parameters',
+             DescribeParameters.Request(names=['voltage', 'sample_rate', 'sensor.daq_bits']))
+    volt, fs, bits = d.descriptors
+    assert '[V]' in volt.description and not volt.read_only
+    assert (volt.floating_point_range[0].from_value, volt.floating_point_range[0].to_value) == \
+        (0.0, 24.0)
+    assert fs.read_only and '[Hz]' in fs.description
+    assert (bits.integer_range[0].from_value, bits.integer_range[0].to_value) == (0, 24)
     spin_for(rclpy_node, 0.5)
     assert proc.alive(), proc.output()
     _check_contiguous(accel.msgs, 10_000.0)
