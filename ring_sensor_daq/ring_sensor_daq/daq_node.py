@@ -372,22 +372,42 @@ class DaqNode(LifecycleNode):
         v = self._values()
         errors = self._validate(v)
         if errors:
-            self.get_logger().error('configure failed: ' + '; '.join(errors))
+            self._last_error = '; '.join(errors)
+            self.get_logger().error('configure failed: ' + self._last_error)
             return TransitionCallbackReturn.FAILURE
+        device = None
         try:
             device = make_device(v['backend'], **self._device_kwargs(v))
             device.open()
             missing = [a for a in v['axes'] if a not in device.channel_axes]
             if missing:
-                device.close()
                 raise DeviceError(f"axes={v['axes']!r} is invalid for {device.describe()}: it "
                                   f'has no {missing} channel (it has {list(device.channel_axes)})')
-        except DeviceError as exc:
-            self._last_error = str(exc)
-            self.get_logger().error(f'configure failed: {exc}')
+        except Exception as exc:   # DeviceError, or a backend bug: never a silent ERROR
+            if device is not None:
+                device.close()
+            reason = str(exc) if isinstance(exc, DeviceError) else \
+                f'{v["backend"]} backend: unexpected {type(exc).__name__}: {exc}'
+            self._last_error = reason
+            self.get_logger().error(f'configure failed: {reason}')
             return TransitionCallbackReturn.FAILURE
         with self._lock:
             self.device = device
+        try:
+            self._start(device, v)
+        except Exception as exc:
+            self._teardown()
+            self._last_error = f'configure failed after opening the device: ' \
+                               f'{type(exc).__name__}: {exc}'
+            self.get_logger().error(self._last_error)
+            return TransitionCallbackReturn.FAILURE
+        self._state = 'inactive'
+        self.get_logger().info(f'configured: {device.describe()}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def _start(self, device, v):
+        """Configure, after the device opened: conversion, publishers, reader thread."""
+        with self._lock:
             self.converter = Converter(self._conversion_config(v))
             self.timeline = Timeline()
             self._reset_counters()
@@ -404,9 +424,6 @@ class DaqNode(LifecycleNode):
             on_detach=self._on_detach, on_error=self._on_device_error,
             backoff=Backoff(v['reconnect.initial_backoff'], v['reconnect.max_backoff']))
         self.streamer.start()
-        self._state = 'inactive'
-        self.get_logger().info(f'configured: {device.describe()}')
-        return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         ret = super().on_activate(state)

@@ -224,6 +224,63 @@ def test_parameters_are_validated_and_applied_live(ros_process, rclpy_node, repl
     assert spin_until(rclpy_node, lambda: c.motor and c.motor[-1].voltage == 2.5, 5)
 
 
+def test_bad_replay_file_fails_configure_with_the_reason_on_diagnostics(ros_process,
+                                                                         rclpy_node, tmp_path):
+    ns = '/br'
+    files = {}
+    for name, line in (('abc', 'abc'), ('zero', '0'), ('negative', '-100')):
+        files[name] = str(tmp_path / f'{name}.csv')
+        with open(files[name], 'w') as f:
+            f.write(f'# sample_rate: {line}\nz\n' + '1.65\n' * 50)
+    proc = ros_process('ring_sensor_daq', 'daq_node', ros_args=[
+        '-r', f'__ns:={ns}', '-p', 'backend:=replay', '-p', f"replay.file:={files['abc']}",
+        '-p', 'sample_rate:=0.0', '-p', 'replay.rate:=0.0', '-p', 'diagnostics_period:=0.1'])
+    c = Client(rclpy_node, ns)
+    for name, path in files.items():
+        assert c.set('replay.file', path).successful
+        c.diag.clear()
+        assert not c.transition(Transition.TRANSITION_CONFIGURE), name
+        assert c.state() == State.PRIMARY_STATE_UNCONFIGURED
+        assert spin_until(rclpy_node, lambda: c.last_diag() is not None, 5)
+        st = c.last_diag()
+        assert st.level == DiagnosticStatus.ERROR, (name, st.message)
+        assert 'sample_rate' in st.message and path in st.message, st.message
+        assert path in values(st)['last_error']
+        assert c.accel == []
+    assert proc.alive()
+    log = proc.output()
+    assert all(f'configure failed: replay file {p!r}' in log for p in files.values()), log
+
+
+def test_unexpected_backend_exception_fails_configure_with_a_reason(rclpy_node, tmp_path,
+                                                                    monkeypatch):
+    """Defence in depth: an exception that is not a DeviceError (a backend bug) is logged
+    and put on diagnostics, not turned into a silent ERROR transition by rclpy."""
+    import rclpy.parameter
+    import ring_sensor_daq.daq_node as daq_node
+
+    class Broken:
+        channel_axes = ('z',)
+        is_open = False
+
+        def open(self):
+            return 1 / 0
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(daq_node, 'make_device', lambda backend, **kw: Broken())
+    p = rclpy.parameter.Parameter
+    node = daq_node.DaqNode(parameter_overrides=[
+        p('backend', value='replay'), p('replay.file', value=str(tmp_path / 'r.csv'))])
+    try:
+        assert node.trigger_configure() == daq_node.TransitionCallbackReturn.FAILURE
+        assert node._state_machine.current_state[1] == 'unconfigured'
+        assert 'ZeroDivisionError' in node._last_error, node._last_error
+    finally:
+        node.destroy_node()
+
+
 def test_default_sensitivity_is_the_data_sheet_value_of_the_range(rclpy_node):
     """x/y/z.sensitivity 0 = the MMA7361L data-sheet value of accel_range_g (800 mV/g at
     1.5 g, 206 mV/g at 6 g); a range without one is an error, never a silent 206 mV/g."""

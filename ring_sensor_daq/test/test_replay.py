@@ -127,3 +127,48 @@ def test_bad_files_give_clear_errors(tmp_path):
         make_device('replay', file=str(p)).open()
     with pytest.raises(DeviceError, match='backend'):
         make_device('usb-magic')
+
+
+@pytest.mark.parametrize('value', ['abc', '0', '-100', 'nan', 'inf', ''])
+def test_bad_sample_rate_line_is_refused_naming_it_and_the_file(tmp_path, value):
+    p = tmp_path / 'rate.csv'
+    p.write_text(f'# sample_rate: {value}\nz\n1.6\n1.7\n')
+    with pytest.raises(DeviceError) as err:
+        make_device('replay', file=str(p), rate_factor=0).open()
+    msg = str(err.value)
+    assert 'sample_rate' in msg and str(p) in msg and '> 0' in msg, msg
+
+
+@pytest.mark.parametrize('value', [-100.0, float('nan'), float('inf')])
+def test_bad_sample_rate_argument_is_refused(tmp_path, value):
+    p = tmp_path / 'ok.csv'
+    p.write_text('# sample_rate: 100\nz\n1.6\n')
+    with pytest.raises(DeviceError, match='sample_rate'):
+        make_device('replay', file=str(p), sample_rate=value).open()
+
+
+def test_time_column_with_a_nan_gives_no_rate(tmp_path):
+    p = tmp_path / 't.csv'
+    p.write_text('t,z\n0.0,1\nnan,2\n0.002,3\n')
+    with pytest.raises(DeviceError, match='not uniform'):
+        make_device('replay', file=str(p)).open()
+
+
+@pytest.mark.parametrize('bad', ['nan', 'inf', '-inf', 'NaN'])
+def test_non_finite_sample_is_refused_naming_line_and_axis(tmp_path, bad):
+    """Policy: a NaN/inf sample is not a measurement; the file is refused, never replayed."""
+    p = tmp_path / 'gap.csv'
+    p.write_text('# sample_rate: 100\n\nx,z\n1.6,1.6\n1.6,1.7\n\n1.6,' + bad + '\n1.6,1.6\n')
+    with pytest.raises(DeviceError) as err:
+        make_device('replay', file=str(p), rate_factor=0).open()
+    msg = str(err.value)
+    assert 'line 7' in msg and 'axis z' in msg and 'not finite' in msg and str(p) in msg, msg
+
+
+def test_non_finite_float_wav_sample_is_refused(tmp_path):
+    data = np.zeros((100, 2), dtype=np.float32)
+    data[42, 1] = np.nan
+    p = tmp_path / 'gap.wav'
+    wavfile.write(p, 1000, data)
+    with pytest.raises(DeviceError, match=r'sample 42, axis z: sample nan is not finite'):
+        make_device('replay', file=str(p), channel_axes=('y', 'z')).open()

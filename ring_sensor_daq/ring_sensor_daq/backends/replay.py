@@ -15,6 +15,7 @@ are taken as-is in ``units``; integer PCM is scaled so that full scale (2**(bits
 """
 
 import csv
+import math
 import os
 import time
 
@@ -25,13 +26,41 @@ from ..device import Device, DeviceChunk, DeviceError, DeviceNotFound
 AXIS_NAMES = ('x', 'y', 'z')
 
 
+def check_rate(value, path, source):
+    """-> value as a float [Hz]; DeviceError naming sample_rate, its source and the file
+    unless it is a finite number > 0."""
+    try:
+        rate = float(value)
+    except (TypeError, ValueError):
+        rate = None
+    if rate is None or not math.isfinite(rate) or rate <= 0:
+        raise DeviceError(f'replay file {path!r}: sample_rate={value!r} ({source}) is invalid: '
+                          'allowed a finite number > 0 Hz')
+    return rate
+
+
+def check_finite(samples, axes, path, where):
+    """DeviceError naming the file, the sample and the axis of the first NaN/inf sample.
+
+    A non-finite reading is not a measurement: replaying it would publish garbage (or,
+    counted as saturated, a number nobody recorded), so such a file is refused.
+    ``where(row)`` describes the position of data row ``row`` (e.g. its line number)."""
+    bad = ~np.isfinite(samples)
+    if bad.any():
+        row, col = (int(i) for i in np.argwhere(bad)[0])
+        raise DeviceError(f'replay file {path!r}: {where(row)}, axis {axes[col]}: sample '
+                          f'{float(samples[row, col])!r} is not finite (allowed finite numbers; '
+                          f'{int(bad.any(axis=1).sum())} such sample(s) in the file); remove '
+                          'or fill the gap before replaying')
+
+
 def load_csv(path, sample_rate=None, units=None):
     """-> (samples (n, c), axes, sample_rate, units, first_index)."""
     meta = {}
     with open(path, newline='') as f:
         lines = f.read().splitlines()
-    body = []
-    for line in lines:
+    body, linenos = [], []
+    for lineno, line in enumerate(lines, 1):
         s = line.strip()
         if not s:
             continue
@@ -41,6 +70,7 @@ def load_csv(path, sample_rate=None, units=None):
                 meta[k.strip().lower()] = v.strip()
             continue
         body.append(line)
+        linenos.append(lineno)
     if not body:
         raise DeviceError(f'replay file {path!r}: no header row (need columns x, y and/or z)')
     rows = list(csv.reader(body))
@@ -56,16 +86,22 @@ def load_csv(path, sample_rate=None, units=None):
         raise DeviceError(f'replay file {path!r}: every row needs {len(header)} values')
     arr = np.array(data, dtype=np.float64)
     samples = arr[:, [header.index(a) for a in axes]]
+    check_finite(samples, axes, path, lambda row: f'line {linenos[1 + row]}')
     tcol = 't' if 't' in header else 'time' if 'time' in header else None
-    rate = sample_rate or (float(meta['sample_rate']) if 'sample_rate' in meta else None)
+    if sample_rate:
+        rate = check_rate(sample_rate, path, 'the sample_rate argument')
+    elif 'sample_rate' in meta:
+        rate = check_rate(meta['sample_rate'], path, "the file's '# sample_rate:' line")
+    else:
+        rate = None
     if rate is None and tcol is not None and arr.shape[0] >= 2:
         t = arr[:, header.index(tcol)]
         dt = np.diff(t)
         period = float(np.median(dt))
-        if period <= 0 or np.max(np.abs(dt - period)) > 0.01 * period:
+        if not (period > 0 and np.max(np.abs(dt - period)) <= 0.01 * period):  # NaN: False
             raise DeviceError(f'replay file {path!r}: time column is not uniform; '
                               'give sample_rate')
-        rate = 1.0 / period
+        rate = check_rate(1.0 / period, path, f'from the {tcol} column')
     if rate is None:
         raise DeviceError(f'replay file {path!r}: no sample rate (give sample_rate, a '
                           '"# sample_rate: <Hz>" line or a t column)')
@@ -90,7 +126,8 @@ def load_wav(path, channel_axes=None, units='V', wav_full_scale=10.0):
     axes = tuple(channel_axes) if channel_axes else (('z',) if c == 1 else AXIS_NAMES[:c])
     if len(axes) != c:
         raise DeviceError(f'replay file {path!r} has {c} channels but channel_axes={list(axes)}')
-    return samples, axes, float(rate), units, 0
+    check_finite(samples, axes, path, lambda row: f'sample {row}')
+    return samples, axes, check_rate(rate, path, 'the WAV header'), units, 0
 
 
 class ReplayDevice(Device):
@@ -100,7 +137,9 @@ class ReplayDevice(Device):
                  loop=False, units=None, channel_axes=None, wav_full_scale=10.0):
         super().__init__()
         self.file = file
-        self.sample_rate_arg = sample_rate or None
+        # None/0 = the file's rate; anything else must be a usable rate
+        self.sample_rate_arg = check_rate(sample_rate, file, 'the sample_rate argument') if sample_rate \
+            else None
         self.chunk_size = int(chunk_size)
         self.rate_factor = float(rate_factor)
         self.loop = bool(loop)
