@@ -15,7 +15,8 @@ float64 skin_stiffness
 float64 muscle_stiffness
 # [N s/m] damping C of Eq. 9.
 float64 damping
-# [1] damping ratio C / (2 sqrt(K M)).
+# [1] damping ratio C / (2 sqrt(K (M + m))), with M the system mass below and m the
+# off-balance mass (the model's definition: the whole vibrating mass).
 float64 damping_ratio
 # [kg] vibrating system mass M of Eq. 9 (everything that vibrates except the off-balance mass).
 float64 system_mass
