@@ -156,3 +156,21 @@ def test_spin_up_batch_broadcasts_and_validates():
         spin_up_batch(voltage=0.75, off_balance_mass=-1.0, eccentricity=2e-3,
                       system_mass=25e-3, stiffness=K, damping=0.3)
     assert ei.value.field == 'off_balance_mass'
+
+
+@pytest.mark.parametrize('kw, field', [
+    ({'steps_per_revolution': 100_000_000}, 'steps_per_revolution'),
+    ({'steps_per_revolution': 7}, 'steps_per_revolution'),
+    ({'steps_per_revolution': 24.5}, 'steps_per_revolution'),
+    ({'max_step': float('inf')}, 'max_step'),
+    ({'max_step': float('nan')}, 'max_step'),
+    ({'max_step': 0.0}, 'max_step'),
+])
+def test_integrator_knobs_are_bounded(kw, field):
+    c = presets.beam_experiment(1).configuration(1500.0)
+    with pytest.raises(ModelParameterError) as ei:
+        Simulator(c, **kw)
+    assert ei.value.field == field
+    with pytest.raises(ModelParameterError) as ei:
+        spin_up_batch(configs=[c], duration=0.1, **kw)
+    assert ei.value.field == field

@@ -174,3 +174,13 @@ def test_slow_ode_sweep_follows_the_quasi_static_hysteresis():
         np.testing.assert_allclose(w[:j - 3], q[:j - 3], rtol=0.02)   # (steep near kj)
         np.testing.assert_allclose(w[j + 20:], q[j + 20:], rtol=0.02)
         assert abs(w[j + 20] - w[j - 1]) > 0.3 * max(w[j - 1], w[j + 20])
+
+
+@pytest.mark.parametrize('duration', [-1.0, 0.0, float('nan'), float('inf')])
+def test_spin_up_rejects_a_bad_duration_even_without_integrating(duration):
+    # a single stable speed answers by energy balance; the duration must still be valid
+    c = presets.ring_experiment(1).configuration(0.5)
+    assert spin_up(c).method == 'energy'
+    with pytest.raises(ModelParameterError) as ei:
+        spin_up(c, duration=duration)
+    assert ei.value.field == 'duration'

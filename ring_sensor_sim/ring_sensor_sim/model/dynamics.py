@@ -31,14 +31,40 @@ from .params import Configuration, ModelParameterError, MotorParams
 from .schedule import Schedule, as_schedule
 
 __all__ = ['Simulator', 'SimChunk', 'SpinUpResult', 'spin_up_batch', 'DEFAULT_STEPS_PER_REV',
-           'DEFAULT_MAX_STEP', 'rhs', 'mechanical_energy']
+           'DEFAULT_MAX_STEP', 'MAX_STEPS_PER_REV', 'MAX_STEP_LIMIT', 'check_ode_options',
+           'rhs', 'mechanical_energy']
 
 #: RK4 steps per rotor revolution / per vibration period (accuracy knob, see README)
 DEFAULT_STEPS_PER_REV = 24
 #: largest RK4 step [s] (used at low speed, e.g. the start of a spin-up)
 DEFAULT_MAX_STEP = 5e-4
 
+#: upper bounds of the accuracy knobs: beyond 10,000 steps per revolution RK4's error is
+#: at rounding level (24 already gives 4e-5) and a run only gets slower; a step above
+#: 10 ms cannot resolve the motor's ~1 ms mechanical time constant
+MAX_STEPS_PER_REV = 10_000
+MAX_STEP_LIMIT = 1e-2
+
 TWO_PI = 2.0 * math.pi
+
+
+def check_ode_options(steps_per_revolution, max_step):
+    """Validate the RK4 knobs; returns (int steps_per_revolution, float max_step)."""
+    spr_allowed = f'integer 8 <= value <= {MAX_STEPS_PER_REV}'
+    try:
+        spr = int(steps_per_revolution)
+        ok = spr == steps_per_revolution and 8 <= spr <= MAX_STEPS_PER_REV
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if isinstance(steps_per_revolution, bool) or not ok:
+        raise ModelParameterError('steps_per_revolution', steps_per_revolution, spr_allowed)
+    try:
+        h = float(max_step)
+    except (TypeError, ValueError):
+        h = math.nan
+    if not (math.isfinite(h) and 0.0 < h <= MAX_STEP_LIMIT):
+        raise ModelParameterError('max_step', max_step, f'0 < value <= {MAX_STEP_LIMIT:g} s, finite')
+    return spr, h
 
 
 # ----------------------------------------------------------------------- kernels
@@ -371,10 +397,7 @@ def spin_up_batch(voltage=None, off_balance_mass=None, eccentricity=None, system
     window = float(window)
     if not (0 <= window <= duration):
         raise ModelParameterError('window', window, f'0 <= value <= duration ({duration:g} s)')
-    if int(steps_per_revolution) < 8:
-        raise ModelParameterError('steps_per_revolution', steps_per_revolution, 'integer >= 8')
-    if not (max_step > 0):
-        raise ModelParameterError('max_step', max_step, 'value > 0 s')
+    steps_per_revolution, max_step = check_ode_options(steps_per_revolution, max_step)
     if not (0 < record_interval <= duration):
         raise ModelParameterError('record_interval', record_interval, f'0 < value <= {duration:g} s')
     if configs is not None:
@@ -471,10 +494,7 @@ class Simulator:
         sr = float(sample_rate)
         if not (math.isfinite(sr) and 0 < sr <= 1e7):
             raise ModelParameterError('sample_rate', sample_rate, '0 < value <= 1e7 Hz, finite')
-        if int(steps_per_revolution) < 8:
-            raise ModelParameterError('steps_per_revolution', steps_per_revolution, 'integer >= 8')
-        if not (max_step > 0):
-            raise ModelParameterError('max_step', max_step, 'value > 0 s')
+        steps_per_revolution, max_step = check_ode_options(steps_per_revolution, max_step)
         self._sample_rate = sr
         self._spr = float(int(steps_per_revolution))
         self._h_max = float(max_step)

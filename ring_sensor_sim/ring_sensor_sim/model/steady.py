@@ -390,6 +390,12 @@ def spin_up(config: Configuration, duration: float = 2.0, method: str = 'auto',
     from .dynamics import spin_up_batch
     if method not in ('auto', 'ode'):
         raise ModelParameterError('method', method, "'auto' or 'ode'")
+    try:
+        d = float(duration)
+    except (TypeError, ValueError):
+        d = math.nan
+    if not (0.0 < d < math.inf):     # checked even when the energy balance answers
+        raise ModelParameterError('duration', duration, '0 < value, finite (s)')
     ss = stationary_speeds(config)
     stable_idx = np.where(ss.stable)[0]
     if method == 'auto' and stable_idx.size == 1:
