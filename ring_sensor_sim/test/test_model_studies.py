@@ -124,3 +124,53 @@ def test_time_series_acceleration_is_the_second_derivative_of_displacement():
     x, a, dt = ts['displacement'], ts['acceleration'], 1 / 50_000.0
     fd = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt ** 2
     np.testing.assert_allclose(fd[-5000:], a[1:-1][-5000:], atol=2e-3 * np.max(np.abs(a)))
+
+
+def test_grid_sweep_over_motor_constants_follows_the_motor_law():
+    # negligible load (m l = 1e-8 kg m): each point runs at its own motor's free speed
+    # V Kt/R / (nu + Kb Kt/R), written out here for every (R, Kt) of the grid
+    from ring_sensor_sim.model import Configuration
+    base = Configuration(voltage=1.0, off_balance_mass=1e-5, eccentricity=1e-3,
+                         system_mass=20e-3, stiffness=2000.0, damping=0.3)
+    R = [6.0, 12.0, 24.0]
+    Kt = [0.001, 0.002]
+    mo = base.motor
+    r = studies.grid_sweep(base, {'motor.resistance': R, 'stiffness': [1000.0, 3000.0],
+                                  'motor.torque_constant': Kt}, duration=1.0)
+    assert r['speed'].shape == (3, 2, 2) and r['ode'].all()
+    for i, Ri in enumerate(R):
+        for k, Kti in enumerate(Kt):
+            w_free = base.voltage * Kti / Ri / (mo.viscous_friction + mo.back_emf_constant * Kti / Ri)
+            np.testing.assert_allclose(r['speed'][i, :, k], w_free, rtol=1e-3)
+    assert list(r['axes']) == ['motor.resistance', 'stiffness', 'motor.torque_constant']
+    # a bad motor value names its field
+    from ring_sensor_sim.model import ModelParameterError
+    with pytest.raises(ModelParameterError) as ei:
+        studies.grid_sweep(base, {'motor.resistance': [0.0, 10.0]}, method='energy')
+    assert ei.value.field == 'resistance'
+    with pytest.raises(ModelParameterError) as ei:
+        studies.grid_sweep(base, {'motor.inductance': [1e-3]})
+    assert ei.value.field == 'grid'
+
+
+def test_sensitivity_to_a_motor_constant():
+    # higher winding resistance: weaker drive, so every speed falls (energy balance)
+    r = studies.sensitivity('motor.resistance', method='energy')
+    R0 = MotorParams().resistance
+    np.testing.assert_allclose(r['values'], R0 * np.array([0.5, 0.75, 1.0, 1.5, 2.0]))
+    assert r['speed'].shape == (5, 40)
+    assert np.all(np.diff(r['speed'], axis=0) < 0)
+    # the R0 row is the ordinary sensitivity base
+    base = studies.sensitivity('voltage', values=[presets.sensitivity_base().voltage],
+                               method='energy')
+    np.testing.assert_allclose(r['speed'][2], base['speed'][0], rtol=1e-12)
+
+
+def test_bad_batch_size_correlation_and_nfl_name_their_field():
+    from ring_sensor_sim.model import ModelParameterError
+    for kw, field in (({'chunk': 0}, 'chunk'), ({'min_correlation': float('nan')}, 'min_correlation'),
+                      ({'nfl': []}, 'nfl'), ({'nfl': [0.0, 1.0]}, 'nfl'),
+                      ({'voltages': []}, 'voltages')):
+        with pytest.raises(ModelParameterError) as ei:
+            studies.optimize(method='energy', **kw)
+        assert ei.value.field == field

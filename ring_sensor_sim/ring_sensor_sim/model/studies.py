@@ -24,16 +24,22 @@ import numpy as np
 
 from .dynamics import Simulator, spin_up_batch
 from .params import (G, RPM_PER_RAD_S, BeamParams, Configuration, ModelParameterError,
-                     MotorParams, RingParams)
+                     MotorParams, RingParams, _check)
 from .presets import (BeamExperiment, RingExperiment, beam_experiment, ring_experiment,
                       sensitivity_base)
 from .steady import MAX_ROOTS, steady_map
 
 __all__ = ['time_series', 'motor_curves', 'beam_sweep', 'grid_sweep', 'sensitivity', 'voltage_speed',
            'ring_sweep', 'optimize', 'OptimizationResult', 'evaluate_designs', 'pareto_front',
-           'linearity_metrics', 'to_jsonable', 'TABLE7', 'FIELDS']
+           'linearity_metrics', 'to_jsonable', 'TABLE7', 'FIELDS', 'MOTOR_FIELDS', 'SWEEP_FIELDS']
 
+#: Configuration fields (the six parameters of Eq. 9 besides the motor)
 FIELDS = ('voltage', 'off_balance_mass', 'eccentricity', 'system_mass', 'stiffness', 'damping')
+#: motor constants a sweep may vary, named as the shared node parameters ('motor.<field>')
+MOTOR_FIELDS = tuple('motor.' + f for f in ('resistance', 'back_emf_constant', 'torque_constant',
+                                            'viscous_friction', 'rotor_inertia'))
+#: every name grid_sweep / sensitivity accept
+SWEEP_FIELDS = FIELDS + MOTOR_FIELDS
 
 #: Table 7 bounds and number of values (linspace, inclusive): 8 x 5 x 6 = 240 designs
 TABLE7 = {'voltage': (0.5, 2.0, 8), 'off_balance_mass': (0.25e-3, 2.0e-3, 5),
@@ -74,53 +80,74 @@ def _solve(params: dict, motor: MotorParams, method: str, duration: float,
     where there are several (branch decided by the transient)."""
     if method not in ('ode', 'energy', 'hybrid'):
         raise ModelParameterError('method', method, "'ode', 'energy' or 'hybrid'")
-    arrs = np.broadcast_arrays(*(np.asarray(params[k], dtype=float) for k in FIELDS))
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise ModelParameterError('chunk', chunk, 'integer >= 1 (ODE batch size)')
+    mkeys = [k for k in MOTOR_FIELDS if k in params]
+    keys = list(FIELDS) + mkeys
+    arrs = np.broadcast_arrays(*(np.asarray(params[k], dtype=float) for k in keys))
     shape = arrs[0].shape
-    flat = {k: a.ravel() for k, a in zip(FIELDS, arrs)}
+    flat = {k: a.ravel() for k, a in zip(keys, arrs)}
     n = flat['voltage'].size
-    mp = steady_map(motor=motor, max_roots=MAX_ROOTS, **flat)
+    # points with the same motor constants share one MotorParams (validated: a bad
+    # motor value raises naming its field) and one batch of kernel calls
+    if mkeys:
+        mcols = np.column_stack([flat[k] for k in mkeys])
+        uniq, inv = np.unique(mcols, axis=0, return_inverse=True)
+        inv = inv.ravel()
+        groups = [(motor.replace(**{k[len('motor.'):]: float(u[j]) for j, k in enumerate(mkeys)}),
+                   np.where(inv == g)[0]) for g, u in enumerate(uniq)]
+    else:
+        groups = [(motor, np.arange(n))]
     out = {
         'speed': np.full(n, np.nan), 'displacement_amplitude': np.full(n, np.nan),
         'acceleration_amplitude': np.full(n, np.nan), 'settling_time': np.full(n, np.nan),
-        'n_stable': mp.n_stable, 'roots': mp.speeds, 'roots_stable': mp.stable,
+        'n_stable': np.zeros(n, dtype=np.int64), 'roots': np.full((n, MAX_ROOTS), np.nan),
+        'roots_stable': np.zeros((n, MAX_ROOTS), dtype=bool),
         'ode': np.zeros(n, dtype=bool),
     }
-    if method == 'ode':
-        need = np.ones(n, dtype=bool)
-    elif method == 'energy':
-        need = np.zeros(n, dtype=bool)
-    else:
-        need = mp.n_stable != 1
-    # energy-balance points: lowest stable root (the unique one for 'hybrid')
-    low = mp.lowest_stable()
-    j = np.argmin(np.where(mp.stable, mp.speeds, np.inf), axis=1)
-    idx = np.arange(n)
-    e = ~need
-    out['speed'][e] = low[e]
-    out['displacement_amplitude'][e] = mp.displacement_amplitude[idx, j][e]
-    out['acceleration_amplitude'][e] = mp.acceleration_amplitude[idx, j][e]
+    work = []                          # (motor, indices needing the ODE)
+    for mo, gi in groups:
+        mp = steady_map(motor=mo, max_roots=MAX_ROOTS, **{k: flat[k][gi] for k in FIELDS})
+        out['n_stable'][gi] = mp.n_stable
+        out['roots'][gi] = mp.speeds
+        out['roots_stable'][gi] = mp.stable
+        if method == 'ode':
+            need = np.ones(gi.size, dtype=bool)
+        elif method == 'energy':
+            need = np.zeros(gi.size, dtype=bool)
+        else:
+            need = mp.n_stable != 1
+        # energy-balance points: lowest stable root (the unique one for 'hybrid')
+        low = mp.lowest_stable()
+        j = np.argmin(np.where(mp.stable, mp.speeds, np.inf), axis=1)
+        idx = np.arange(gi.size)
+        e = ~need
+        out['speed'][gi[e]] = low[e]
+        out['displacement_amplitude'][gi[e]] = mp.displacement_amplitude[idx, j][e]
+        out['acceleration_amplitude'][gi[e]] = mp.acceleration_amplitude[idx, j][e]
+        work.append((mo, gi[need]))
     trace = None
-    sel = np.where(need)[0]
-    done = int(e.sum())
+    done = n - sum(w[1].size for w in work)
     if progress:
         progress(done, n)
-    for start in range(0, sel.size, chunk):
-        s = sel[start:start + chunk]
-        r = spin_up_batch(motor=motor, duration=duration, store_trace=store_trace,
-                          **{k: flat[k][s] for k in FIELDS}, **ode_kw)
-        out['speed'][s] = r.settled_speed
-        out['displacement_amplitude'][s] = r.displacement_amplitude
-        out['acceleration_amplitude'][s] = r.acceleration_amplitude
-        out['settling_time'][s] = r.settling_time
-        out['ode'][s] = True
-        if store_trace:
-            if trace is None:
-                trace = np.full((n, r.speed_trace.shape[-1]), np.nan)
-                out['trace_time'] = r.trace_time
-            trace[s] = r.speed_trace
-        done += s.size
-        if progress:
-            progress(done, n)
+    for mo, sel in work:
+        for start in range(0, sel.size, chunk):
+            s = sel[start:start + chunk]
+            r = spin_up_batch(motor=mo, duration=duration, store_trace=store_trace,
+                              **{k: flat[k][s] for k in FIELDS}, **ode_kw)
+            out['speed'][s] = r.settled_speed
+            out['displacement_amplitude'][s] = r.displacement_amplitude
+            out['acceleration_amplitude'][s] = r.acceleration_amplitude
+            out['settling_time'][s] = r.settling_time
+            out['ode'][s] = True
+            if store_trace:
+                if trace is None:
+                    trace = np.full((n, r.speed_trace.shape[-1]), np.nan)
+                    out['trace_time'] = r.trace_time
+                trace[s] = r.speed_trace
+            done += s.size
+            if progress:
+                progress(done, n)
     res = {k: (v.reshape(shape + v.shape[1:]) if isinstance(v, np.ndarray) and v.ndim >= 1
                and v.shape[0] == n else v) for k, v in out.items()}
     if trace is not None:
@@ -181,7 +208,7 @@ def motor_curves(motor: Optional[MotorParams] = None, voltage: float = 1.5,
 # -------------------------------------------------------------------- beam
 def beam_sweep(experiment: Union[int, BeamExperiment] = 1, stiffness=None,
                duration: Optional[float] = None, method: str = 'ode',
-               store_trace: bool = True, **ode_kw) -> dict:
+               store_trace: bool = True, progress: ProgressFn = None, **ode_kw) -> dict:
     """Simulation side of Figures 22-34 for a beam experiment over stiffness levels.
 
     Returns per stiffness: span [m], system_mass (M of Eq. 9), total_mass (Table 6),
@@ -193,7 +220,8 @@ def beam_sweep(experiment: Union[int, BeamExperiment] = 1, stiffness=None,
     K = np.asarray(exp.stiffness_levels if stiffness is None else stiffness, dtype=float)
     duration = exp.duration if duration is None else duration
     p = exp.arrays(K)
-    r = _solve(p, exp.motor, method, duration, store_trace=store_trace, **ode_kw)
+    r = _solve(p, exp.motor, method, duration, store_trace=store_trace, progress=progress,
+               **ode_kw)
     M = np.asarray(p['system_mass'])
     wn = np.sqrt(K / (M + exp.off_balance_mass))
     out = {
@@ -221,13 +249,16 @@ def grid_sweep(base: Configuration, grid: Dict[str, Sequence[float]],
                duration: float = 2.0, method: str = 'ode', progress: ProgressFn = None,
                **ode_kw) -> dict:
     """Spin-ups over the Cartesian grid of ``grid`` (field name -> values), other fields
-    from ``base``. Axes in the order of ``grid``.
+    from ``base``. Axes in the order of ``grid``. Names: the Configuration fields
+    (``FIELDS``) and the motor constants as ``'motor.resistance'``,
+    ``'motor.back_emf_constant'``, ``'motor.torque_constant'``, ``'motor.viscous_friction'``,
+    ``'motor.rotor_inertia'`` (``MOTOR_FIELDS``; other motor constants from ``base.motor``).
 
     ``damping_ratio``: None keeps C (from base or grid); a float sets C = 2 z sqrt(K(M+m));
     'fig19' uses the Figure 19 interpolation of the beam at each stiffness."""
     for k in grid:
-        if k not in FIELDS:
-            raise ModelParameterError('grid', k, 'keys among ' + ', '.join(FIELDS))
+        if k not in SWEEP_FIELDS:
+            raise ModelParameterError('grid', k, 'keys among ' + ', '.join(SWEEP_FIELDS))
     names = list(grid)
     axes = [np.asarray(grid[k], dtype=float).ravel() for k in names]
     mesh = np.meshgrid(*axes, indexing='ij') if axes else []
@@ -259,15 +290,20 @@ def sensitivity(parameter: str, values=None, stiffness=None, base: Optional[Conf
 
     Defaults follow section 2.4.1.2: base 1.5 V / 1.01 g / 2.11 mm / total mass 19.5 g
     (0.75 V for the voltage study is replaced by the swept values), stiffness 300 ..
-    10,000 N/m, damping from the Figure 19 interpolation with M + m."""
+    10,000 N/m, damping from the Figure 19 interpolation with M + m. ``parameter`` may be
+    a motor constant ('motor.resistance', ... see ``MOTOR_FIELDS``); its default values
+    are 0.5, 0.75, 1, 1.5 and 2 times the base motor's."""
     base = base or sensitivity_base()
     defaults = {'voltage': [0.5, 0.75, 1.0, 1.5, 2.0, 2.5],
                 'off_balance_mass': [0.25e-3, 0.5e-3, 1.01e-3, 1.5e-3, 1.89e-3, 2.5e-3],
                 'system_mass': [10e-3, 14e-3, 18.49e-3, 22e-3, 26e-3, 30e-3],
                 'eccentricity': [1e-3, 1.5e-3, 2.11e-3, 3e-3, 4.25e-3]}
-    if parameter not in FIELDS or parameter == 'stiffness':
-        raise ModelParameterError('parameter', parameter,
-                                  'one of voltage, off_balance_mass, eccentricity, system_mass, damping')
+    if parameter in MOTOR_FIELDS:
+        defaults[parameter] = [f * getattr(base.motor, parameter[len('motor.'):])
+                               for f in (0.5, 0.75, 1.0, 1.5, 2.0)]
+    if parameter not in SWEEP_FIELDS or parameter == 'stiffness':
+        raise ModelParameterError('parameter', parameter, 'one of ' + ', '.join(
+            f for f in SWEEP_FIELDS if f != 'stiffness'))
     if values is None:
         if parameter not in defaults:
             raise ModelParameterError('values', values, f'required for {parameter}')
@@ -286,12 +322,12 @@ def sensitivity(parameter: str, values=None, stiffness=None, base: Optional[Conf
 
 def voltage_speed(voltages=None, stiffness=(500.0, 1500.0, 3000.0, 6000.0, 10000.0),
                   base: Optional[Configuration] = None, duration: float = 2.0,
-                  method: str = 'ode', **ode_kw) -> dict:
+                  method: str = 'ode', progress: ProgressFn = None, **ode_kw) -> dict:
     """Figure 38: speed vs voltage at constant stiffness levels (1.01 g, 2.11 mm, 19.5 g)."""
     base = base or sensitivity_base()
     V = np.linspace(0.25, 3.0, 23) if voltages is None else voltages
     r = grid_sweep(base, {'stiffness': stiffness, 'voltage': V}, damping_ratio='fig19',
-                   duration=duration, method=method, **ode_kw)
+                   duration=duration, method=method, progress=progress, **ode_kw)
     r['voltages'] = np.asarray(V, float)
     r['stiffness'] = np.asarray(stiffness, float)
     r['free_speed'] = base.motor.free_speed(1.0) * r['voltages']
@@ -300,7 +336,8 @@ def voltage_speed(voltages=None, stiffness=(500.0, 1500.0, 3000.0, 6000.0, 10000
 
 # -------------------------------------------------------------------- ring
 def ring_sweep(experiment: Union[int, RingExperiment] = 1, nfl=None,
-               duration: Optional[float] = None, method: str = 'ode', **ode_kw) -> dict:
+               duration: Optional[float] = None, method: str = 'ode',
+               progress: ProgressFn = None, **ode_kw) -> dict:
     """Ring experiment simulation over the NFL (fraction 0..1, 40 levels by default):
     stiffness (skin + muscle), muscle stiffness (Figs. 41/44 plot it vs frequency),
     damping, grip force, speed [rad/s, rpm, Hz], acceleration amplitude."""
@@ -308,7 +345,7 @@ def ring_sweep(experiment: Union[int, RingExperiment] = 1, nfl=None,
     nfl = np.linspace(0.0, 1.0, 40) if nfl is None else np.asarray(nfl, dtype=float)
     duration = exp.duration if duration is None else duration
     p = exp.arrays(nfl)
-    r = _solve(p, exp.motor, method, duration, **ode_kw)
+    r = _solve(p, exp.motor, method, duration, progress=progress, **ode_kw)
     return {
         'experiment': exp.name, 'voltage': exp.voltage, 'off_balance_mass': exp.off_balance_mass,
         'eccentricity': exp.eccentricity, 'system_mass': exp.system_mass, 'nfl': nfl,
@@ -498,6 +535,7 @@ def optimize(voltages=None, off_balance_masses=None, eccentricities=None, nfl=No
     t0 = time.perf_counter()
     ring = ring or RingParams()
     motor = motor or MotorParams()
+    min_correlation = _check('min_correlation', min_correlation, -1.0, 1.0)
 
     def axis(name, given):
         lo, hi, n = TABLE7[name]
@@ -505,6 +543,12 @@ def optimize(voltages=None, off_balance_masses=None, eccentricities=None, nfl=No
     Va = axis('voltage', voltages)
     ma = axis('off_balance_mass', off_balance_masses)
     la = axis('eccentricity', eccentricities)
+    for name, a in (('voltages', Va), ('off_balance_masses', ma), ('eccentricities', la)):
+        if a.size == 0:
+            raise ModelParameterError(name, a.tolist(), 'at least one value')
+    nfl = np.linspace(0.0, 1.0, 40) if nfl is None else np.asarray(nfl, dtype=float).ravel()
+    if nfl.size < 3:
+        raise ModelParameterError('nfl', nfl.tolist(), 'at least 3 levels (the linearity fit needs 3 points)')
     combos = np.array(list(itertools.product(Va, ma, la)))
     r = evaluate_designs(combos[:, 0], combos[:, 1], combos[:, 2], nfl=nfl, ring=ring,
                          motor=motor, duration=duration, method=method, progress=progress,
