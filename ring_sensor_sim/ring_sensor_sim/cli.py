@@ -1,7 +1,8 @@
 """``model``: command-line entry to the ring-sensor dynamic model (JSON on stdout).
 
 Subcommands: steady, simulate, sweep, optimize, presets. Run ``model <cmd> --help``.
-Errors print a JSON object {"error", "field", "value", "allowed"} on stderr, exit code 2.
+Errors (bad values and bad command lines alike) print a JSON object
+{"error", "field", "value", "allowed"} on stderr, exit code 2.
 All keys are documented in ring_sensor_sim/README.md.
 """
 
@@ -9,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import re
 import sys
 import time
 from typing import List, Optional
@@ -18,7 +21,9 @@ import numpy as np
 from .model import (G, RPM_PER_RAD_S, Configuration, ModelParameterError, MotorParams,
                     presets, spin_up, stationary_speeds)
 from .model import studies
-from .model.dynamics import DEFAULT_MAX_STEP, DEFAULT_STEPS_PER_REV, Simulator
+from .model.dynamics import (DEFAULT_MAX_STEP, DEFAULT_STEPS_PER_REV, MAX_STEPS_PER_REV,
+                             Simulator, check_ode_options)
+from .model.params import _check
 from .model.presets import BeamExperiment, RingExperiment
 from .model.studies import to_jsonable
 
@@ -26,9 +31,71 @@ CONFIG_FIELDS = ('voltage', 'off_balance_mass', 'eccentricity', 'system_mass', '
 MOTOR_FIELDS = ('back_emf_constant', 'torque_constant', 'viscous_friction', 'resistance',
                 'rotor_inertia')
 
+#: [s] longest simulated / spun-up time a command accepts (an hour of ring use)
+MAX_DURATION = 3600.0
+#: most values one LIST flag may expand to
+MAX_LIST_VALUES = 100_000
+#: most samples `simulate --output X.npz` keeps in memory (CSV output is streamed)
+MAX_NPZ_SAMPLES = 10_000_000
+#: samples integrated per Simulator.advance in `simulate` (memory stays O(chunk))
+SIM_CHUNK = 1 << 18
+
 
 class CliError(Exception):
     pass
+
+
+class JsonArgumentParser(argparse.ArgumentParser):
+    """argparse whose usage errors follow the command's error contract: a JSON object
+    {"error", "field", "value", "allowed"} on stderr and exit status 2 (``--help`` is
+    unchanged)."""
+
+    def error(self, message):
+        payload = {'error': f'{self.prog}: {message}', 'field': None, 'value': None,
+                   'allowed': None}
+        m = re.match(r'argument ([^:]+): (.*)$', message, re.S)
+        if m:
+            payload['field'] = _dest(m.group(1))
+            detail = m.group(2)
+            v = re.search(r"invalid (\w+) value: '(.*)'$", detail, re.S)
+            c = re.search(r"invalid choice: '(.*)' \(choose from (.*)\)$", detail, re.S)
+            if v:
+                payload['value'] = v.group(2)
+                payload['allowed'] = {'int': 'an integer', 'float': 'a number'}.get(
+                    v.group(1), v.group(1))
+            elif c:
+                payload['value'] = c.group(1)
+                payload['allowed'] = 'one of ' + c.group(2).replace("'", '')
+            elif 'expected one argument' in detail:
+                payload['allowed'] = 'one value after the flag'
+            elif 'not allowed with argument' in detail:
+                payload['allowed'] = 'only one of ' + m.group(1) + ', ' + \
+                    detail.rsplit('argument', 1)[-1].strip()
+        m = re.match(r'the following arguments are required: (.*)$', message)
+        if m:
+            names = [n.strip() for n in m.group(1).split(',')]
+            payload['field'] = _dest(names[0])
+            payload['allowed'] = 'required: ' + ', '.join(names)
+        m = re.match(r'unrecognized arguments: (.*)$', message)
+        if m:
+            payload['value'] = m.group(1)
+            payload['allowed'] = f'the flags of {self.prog} (see --help)'
+        self.exit(2, json.dumps(payload) + '\n')
+
+
+def _dest(flag: str) -> str:
+    """'--nfl-levels' -> 'nfl_levels', '--damping/--x' -> 'damping'."""
+    return flag.split('/')[0].strip().lstrip('-').replace('-', '_')
+
+
+def check_duration(value, name: str = 'duration') -> float:
+    return _check(name, value, 0.0, MAX_DURATION, lo_open=True, unit='s')
+
+
+def check_int(name: str, value, lo: int, hi: int, what: str = '') -> int:
+    if not (isinstance(value, int) and lo <= value <= hi):
+        raise ModelParameterError(name, value, f'integer {lo} <= value <= {hi}{what}')
+    return value
 
 
 # ------------------------------------------------------------------ helpers
@@ -58,22 +125,30 @@ class Progress:
 
 
 def parse_values(text: str, name: str) -> np.ndarray:
-    """'a,b,c' (list) or 'lo:hi:n' (n values, inclusive) or 'lo:hi:n:log' (geometric)."""
+    """'a,b,c' (list) or 'lo:hi:n' (n values, inclusive) or 'lo:hi:n:log' (geometric).
+
+    Values must be finite; at most MAX_LIST_VALUES of them; log spacing needs lo, hi > 0."""
+    allowed = (f"'a,b,c' or 'lo:hi:n' or 'lo:hi:n:log' (finite numbers, "
+               f"1 <= n <= {MAX_LIST_VALUES}, log: lo, hi > 0)")
     try:
         if ':' in text:
             parts = text.split(':')
-            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
-            if n < 1:
+            if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] != 'log'):
                 raise ValueError
-            if len(parts) > 3 and parts[3] == 'log':
+            lo, hi, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if not (1 <= n <= MAX_LIST_VALUES and math.isfinite(lo) and math.isfinite(hi)):
+                raise ValueError
+            if len(parts) == 4:
+                if not (lo > 0 and hi > 0):
+                    raise ValueError
                 return np.geomspace(lo, hi, n)
             return np.linspace(lo, hi, n)
         vals = np.array([float(v) for v in text.split(',') if v.strip()])
-        if vals.size == 0:
+        if not (1 <= vals.size <= MAX_LIST_VALUES) or not np.all(np.isfinite(vals)):
             raise ValueError
         return vals
-    except (ValueError, IndexError):
-        raise ModelParameterError(name, text, "'a,b,c' or 'lo:hi:n' or 'lo:hi:n:log'") from None
+    except (ValueError, IndexError, OverflowError):
+        raise ModelParameterError(name, text, allowed) from None
 
 
 def motor_from_args(args) -> MotorParams:
@@ -156,18 +231,23 @@ def add_motor_flags(p: argparse.ArgumentParser):
 def add_ode_flags(p: argparse.ArgumentParser):
     g = p.add_argument_group('integrator')
     g.add_argument('--steps-per-revolution', type=int, default=DEFAULT_STEPS_PER_REV,
-                   help=f'RK4 steps per revolution / vibration period (default {DEFAULT_STEPS_PER_REV})')
+                   help=f'RK4 steps per revolution / vibration period, 8..{MAX_STEPS_PER_REV} '
+                        f'(default {DEFAULT_STEPS_PER_REV})')
     g.add_argument('--max-step', type=float, default=DEFAULT_MAX_STEP,
                    help=f'largest RK4 step [s] (default {DEFAULT_MAX_STEP:g})')
 
 
 def ode_kw(args) -> dict:
-    return {'steps_per_revolution': args.steps_per_revolution, 'max_step': args.max_step}
+    """The integrator flags, validated up front (also where the energy balance answers)."""
+    spr, h = check_ode_options(args.steps_per_revolution, args.max_step)
+    return {'steps_per_revolution': spr, 'max_step': h}
 
 
 # ----------------------------------------------------------------- commands
 def cmd_steady(args) -> dict:
     c = config_from_args(args)
+    check_duration(args.duration)
+    kw = ode_kw(args)
     ss = stationary_speeds(c)
     roots = [{'speed': float(w), 'speed_rpm': float(w * RPM_PER_RAD_S), 'stable': bool(s),
               'displacement_amplitude': float(a), 'acceleration_amplitude': float(acc),
@@ -178,85 +258,137 @@ def cmd_steady(args) -> dict:
            'n_roots': len(roots), 'n_stable': ss.n_stable}
     if not args.no_spin_up:
         su = spin_up(c, duration=args.duration, method='ode' if args.always_ode else 'auto',
-                     **ode_kw(args))
+                     **kw)
         out['spin_up'] = {**su.as_dict(), 'speed_rpm': su.speed * RPM_PER_RAD_S,
                           'duration': args.duration}
     return out
 
 
 def cmd_simulate(args) -> dict:
+    """Integrate from rest in chunks of SIM_CHUNK samples: memory stays bounded for any
+    accepted duration (the CSV output is streamed; .npz keeps <= MAX_NPZ_SAMPLES)."""
     c = config_from_args(args)
-    if not (args.duration > 0):
-        raise ModelParameterError('duration', args.duration, 'value > 0 s')
-    sim = Simulator(c, sample_rate=args.sample_rate, steps_per_revolution=args.steps_per_revolution,
-                    max_step=args.max_step)
-    ch = sim.run(args.duration)
-    n = len(ch)
+    duration = check_duration(args.duration)
+    kw = ode_kw(args)
+    sim = Simulator(c, sample_rate=args.sample_rate, **kw)
+    sr = sim.sample_rate
+    n = int(round(duration * sr))
     if n < 2:
-        raise ModelParameterError('duration', args.duration, 'at least 2 samples')
-    window = args.window if args.window is not None else 0.1 * args.duration
-    k = max(1, int(round(window * args.sample_rate)))
-    k = min(k, n - 1)
-    settled = float((ch.angle[-1] - ch.angle[-1 - k]) / (ch.t[-1] - ch.t[-1 - k]))
+        raise ModelParameterError('duration', args.duration,
+                                  f'at least 2 samples: value >= {2.0 / sr:g} s at {sr:g} Hz')
+    if args.window is None:
+        k = max(1, int(round(0.1 * n)))
+    else:
+        window = _check('window', args.window, 0.0, duration, lo_open=True, unit='s')
+        k = int(round(window * sr))
+        if k < 1:
+            raise ModelParameterError('window', args.window,
+                                      f'{1.0 / sr:g} s (one sample) <= value <= duration '
+                                      f'({duration:g} s)')
+    cols = ['t', 'displacement', 'velocity', 'acceleration', 'angle', 'angular_velocity',
+            'current', 'torque', 'stiffness', 'damping', 'voltage']
+    npz = bool(args.output) and args.output.endswith('.npz')
+    if npz and n > MAX_NPZ_SAMPLES:
+        raise ModelParameterError('duration', args.duration,
+                                  f'<= {MAX_NPZ_SAMPLES / sr:g} s for .npz output at {sr:g} Hz '
+                                  f'({MAX_NPZ_SAMPLES} samples; .csv output is streamed)')
+    fh = open(args.output, 'w') if (args.output and not npz) else None
+    parts = {c_: [] for c_ in cols} if npz else None
+    blk = max(1, int(round(5e-3 * sr)))
+    chunk = max(blk, (SIM_CHUNK // blk) * blk)      # chunks start on block boundaries
+    tail0 = n - k                                    # first sample of the window
+    th_blocks, t_blocks = [], []
+    theta_tail0 = None
+    amp_x = amp_a = 0.0
+    w_min, w_max, cur_sum = math.inf, -math.inf, 0.0
+    try:
+        if fh is not None:
+            fh.write(','.join(cols) + '\n')
+        done = 0
+        while done < n:
+            m = min(chunk, n - done)
+            ch = sim.advance(m)
+            th_blocks.append(ch.angle[::blk])
+            t_blocks.append(ch.t[::blk])
+            a, b = max(tail0 - done, 0), m
+            if a < b:
+                if theta_tail0 is None:
+                    theta_tail0 = float(ch.angle[a])
+                amp_x = max(amp_x, float(np.max(np.abs(ch.displacement[a:b]))))
+                amp_a = max(amp_a, float(np.max(np.abs(ch.acceleration[a:b]))))
+                w_min = min(w_min, float(np.min(ch.angular_velocity[a:b])))
+                w_max = max(w_max, float(np.max(ch.angular_velocity[a:b])))
+                cur_sum += float(np.sum(ch.current[a:b]))
+            if fh is not None:
+                np.savetxt(fh, np.column_stack([getattr(ch, c_) for c_ in cols]),
+                           delimiter=',', fmt='%.9g')
+            if parts is not None:
+                for c_ in cols:
+                    parts[c_].append(getattr(ch, c_))
+            done += m
+    finally:
+        if fh is not None:
+            fh.close()
+    # mean speed over the window: angle at its first sample to the final state
+    settled = (float(sim.state[2]) - theta_tail0) / (k / sr)
     # settling: last time the speed (mean over ~5 ms blocks) is outside +-2 % of settled
-    blk = max(1, int(round(5e-3 * args.sample_rate)))
     nb = n // blk
     settle = 0.0
     if nb >= 2:
-        th = ch.angle[:nb * blk:blk]
-        tt = ch.t[:nb * blk:blk]
+        th = np.concatenate(th_blocks)[:nb]
+        tt = np.concatenate(t_blocks)[:nb]
         wb = np.diff(th) / np.diff(tt)
         out_idx = np.where(np.abs(wb - settled) > 0.02 * abs(settled))[0]
         settle = float(tt[out_idx[-1] + 1]) if out_idx.size else 0.0
-    tail = slice(n - k, n)
     ss = stationary_speeds(c)
     st = ss.stable_speeds
     nearest = float(st[np.argmin(np.abs(st - settled))]) if st.size else None
     out = {
-        'command': 'simulate', 'configuration': config_json(c), 'duration': args.duration,
-        'sample_rate': args.sample_rate, 'window': k / args.sample_rate,
+        'command': 'simulate', 'configuration': config_json(c), 'duration': duration,
+        'sample_rate': sr, 'window': k / sr,
         'settled_speed': settled, 'settled_speed_rpm': settled * RPM_PER_RAD_S,
         'settling_time': settle,
-        'displacement_amplitude': float(np.max(np.abs(ch.displacement[tail]))),
-        'acceleration_amplitude': float(np.max(np.abs(ch.acceleration[tail]))),
-        'acceleration_amplitude_g': float(np.max(np.abs(ch.acceleration[tail])) / G),
-        'speed_min': float(np.min(ch.angular_velocity[tail])),
-        'speed_max': float(np.max(ch.angular_velocity[tail])),
-        'mean_current': float(np.mean(ch.current[tail])),
+        'displacement_amplitude': amp_x, 'acceleration_amplitude': amp_a,
+        'acceleration_amplitude_g': amp_a / G,
+        'speed_min': w_min, 'speed_max': w_max, 'mean_current': cur_sum / k,
         'stationary_speeds': ss.speeds.tolist(), 'stationary_stable': ss.stable.tolist(),
         'nearest_stable_speed': nearest, 'output': None,
     }
     if args.output:
-        cols = ['t', 'displacement', 'velocity', 'acceleration', 'angle', 'angular_velocity',
-                'current', 'torque', 'stiffness', 'damping', 'voltage']
-        data = {c_: getattr(ch, c_) for c_ in cols}
-        if args.output.endswith('.npz'):
-            np.savez_compressed(args.output, **data)
-        else:
-            np.savetxt(args.output, np.column_stack([data[c_] for c_ in cols]), delimiter=',',
-                       header=','.join(cols), comments='', fmt='%.9g')
+        if parts is not None:
+            np.savez_compressed(args.output, **{c_: np.concatenate(v) for c_, v in parts.items()})
         out['output'] = args.output
         out['output_columns'] = cols
     return out
+
+
+#: --experiment values each study accepts (the others ignore the flag)
+EXPERIMENTS = {'beam': (1, 2, 3), 'hysteresis': (1, 2, 3), 'ring': (0, 1, 2)}
 
 
 def cmd_sweep(args) -> dict:
     motor = motor_from_args(args)
     prog = Progress(f'sweep {args.study}', enabled=not args.quiet)
     kw = ode_kw(args)
+    check_duration(args.duration)
     study = args.study
+    if study in EXPERIMENTS and args.experiment not in EXPERIMENTS[study]:
+        raise ModelParameterError('experiment', args.experiment,
+                                  f'{study}: one of ' + ', '.join(map(str, EXPERIMENTS[study]))
+                                  + (' (0 = Table 8 optimum)' if study == 'ring' else ''))
     if study == 'motor':
         r = studies.motor_curves(motor, voltage=args.voltage if args.voltage is not None else 1.5)
     elif study == 'beam':
         exp = presets.beam_experiment(args.experiment, motor=motor)
         K = parse_values(args.stiffness, 'stiffness') if args.stiffness else None
         r = studies.beam_sweep(exp, K, duration=args.duration, method=args.method,
-                               store_trace=args.traces, **kw)
+                               store_trace=args.traces, progress=prog, **kw)
     elif study == 'ring':
-        exp = presets.ring_experiment(args.experiment, motor=motor) if args.experiment in (1, 2) \
+        exp = presets.ring_experiment(args.experiment, motor=motor) if args.experiment \
             else presets.optimum(motor=motor)
         nfl = parse_values(args.nfl, 'nfl') if args.nfl else None
-        r = studies.ring_sweep(exp, nfl, duration=args.duration, method=args.method, **kw)
+        r = studies.ring_sweep(exp, nfl, duration=args.duration, method=args.method,
+                               progress=prog, **kw)
     elif study == 'sensitivity':
         if not args.parameter:
             raise CliError('sweep --study sensitivity needs --parameter')
@@ -269,7 +401,8 @@ def cmd_sweep(args) -> dict:
         vals = parse_values(args.values, 'values') if args.values else None
         K = parse_values(args.stiffness, 'stiffness') if args.stiffness else (500.0, 1500.0, 3000.0, 6000.0, 10000.0)
         r = studies.voltage_speed(vals, K, base=presets.sensitivity_base(motor=motor),
-                                  duration=args.duration, method=args.method, **kw)
+                                  duration=args.duration, method=args.method, progress=prog,
+                                  **kw)
     elif study == 'hysteresis':
         from .model import hysteresis
         if not (args.parameter and args.values):
@@ -289,20 +422,25 @@ def cmd_sweep(args) -> dict:
 def cmd_optimize(args) -> dict:
     motor = motor_from_args(args)
     prog = Progress('optimize', enabled=not args.quiet)
+    check_duration(args.duration)
+    check_int('nfl_levels', args.nfl_levels, 3, 10_000, ' (the linearity fit needs 3 levels)')
+    check_int('chunk', args.chunk, 1, 1_000_000)
+    _check('min_correlation', args.min_correlation, -1.0, 1.0)
+    kw = ode_kw(args)
     V = parse_values(args.voltages, 'voltages') if args.voltages else None
     m = parse_values(args.masses, 'masses') if args.masses else None
     l = parse_values(args.eccentricities, 'eccentricities') if args.eccentricities else None
     nfl = np.linspace(0.0, 1.0, args.nfl_levels)
     r = studies.optimize(V, m, l, nfl=nfl, motor=motor, duration=args.duration,
                          method=args.method, min_correlation=args.min_correlation, fit=args.fit,
-                         g_force=args.g_force, progress=prog, chunk=args.chunk, **ode_kw(args))
+                         g_force=args.g_force, progress=prog, chunk=args.chunk, **kw)
     out = {'command': 'optimize', **r.as_dict(curves=args.curves)}
     # the thesis's Table 8 design evaluated the same way, for comparison
     opt = presets.optimum(motor=motor)
     t8 = studies.optimize([opt.voltage], [opt.off_balance_mass], [opt.eccentricity], nfl=nfl,
                           motor=motor, duration=args.duration, method=args.method,
                           min_correlation=args.min_correlation, fit=args.fit,
-                          g_force=args.g_force, **ode_kw(args))
+                          g_force=args.g_force, **kw)
     out['table8'] = t8.design(0)
     return out
 
@@ -327,7 +465,7 @@ def cmd_presets(args) -> dict:
 
 # -------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='model', description=__doc__,
+    ap = JsonArgumentParser(prog='model', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument('--indent', type=int, default=None, help='indent the JSON output')
@@ -345,7 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('simulate', parents=[common], help='integrate Eq. 9 from rest')
     add_config_flags(p)
     add_ode_flags(p)
-    p.add_argument('--duration', type=float, default=2.0, help='[s] (default 2)')
+    p.add_argument('--duration', type=float, default=2.0,
+                   help='[s] (default 2, at most 3600; streamed in chunks)')
     p.add_argument('--sample-rate', type=float, default=10_000.0, help='output rate [Hz] (default 10000)')
     p.add_argument('--window', type=float, default=None,
                    help='averaging window for the settled speed [s] (default 10 %% of duration)')
@@ -358,8 +497,11 @@ def build_parser() -> argparse.ArgumentParser:
                    choices=['motor', 'beam', 'ring', 'sensitivity', 'voltage-speed', 'hysteresis'])
     p.add_argument('--experiment', type=int, default=1,
                    help='beam 1..3 / ring 1..2 (ring 0 = Table 8 optimum) (default 1)')
-    p.add_argument('--parameter', help='sensitivity/hysteresis parameter (voltage, '
-                                       'off_balance_mass, eccentricity, system_mass, damping, stiffness)')
+    p.add_argument('--parameter', help='sensitivity parameter (voltage, off_balance_mass, '
+                                       'eccentricity, system_mass, damping, motor.resistance, '
+                                       'motor.back_emf_constant, motor.torque_constant, '
+                                       'motor.viscous_friction, motor.rotor_inertia) or '
+                                       'hysteresis parameter (the first five or stiffness)')
     p.add_argument('--values', help="parameter values: 'a,b,c' or 'lo:hi:n[:log]'")
     p.add_argument('--stiffness', help="stiffness values [N/m]: 'a,b,c' or 'lo:hi:n[:log]'")
     p.add_argument('--nfl', help="ring NFL values 0..1: 'a,b,c' or 'lo:hi:n'")
@@ -402,11 +544,17 @@ def _fail(payload: dict) -> int:
 
 def main(argv: Optional[List[str]] = None) -> int:
     ap = build_parser()
-    args = ap.parse_args(argv)
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as e:     # usage error (JSON already on stderr) or --help
+        return e.code if isinstance(e.code, int) else 2
     try:
         out = args.func(args)
     except ModelParameterError as e:
-        return _fail({'error': str(e), 'field': e.field, 'value': to_jsonable(e.value),
+        v = e.value
+        if isinstance(v, (float, np.floating)) and not math.isfinite(v):
+            v = str(float(v))               # 'nan', 'inf': JSON has no such numbers
+        return _fail({'error': str(e), 'field': e.field, 'value': to_jsonable(v),
                       'allowed': e.allowed})
     except CliError as e:
         return _fail({'error': str(e), 'field': None, 'value': None, 'allowed': None})
