@@ -99,7 +99,11 @@ def test_small_mass_matches_linear_forced_response():
     sim.run(1.5)                                    # spin-up and decay of the transient
     ch = sim.run(0.5)
     w = ch.angular_velocity.mean()
-    assert w == pytest.approx(c.free_speed(), rel=1e-3)
+    # the unloaded motor law, written out (not the library's free_speed)
+    mo = c.motor
+    w_free = c.voltage * mo.torque_constant / mo.resistance / (
+        mo.viscous_friction + mo.back_emf_constant * mo.torque_constant / mo.resistance)
+    assert w == pytest.approx(w_free, rel=1e-3)
     A_lin = m * l * w ** 2 / math.sqrt((K - (M + m) * w ** 2) ** 2 + (C * w) ** 2)
     assert np.max(np.abs(ch.displacement)) == pytest.approx(A_lin, rel=1e-2)
     assert np.max(np.abs(ch.acceleration)) == pytest.approx(A_lin * w ** 2, rel=1e-2)

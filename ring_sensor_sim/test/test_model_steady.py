@@ -44,7 +44,10 @@ def test_roots_solve_the_balance_and_stability_is_the_slope_sign():
 def test_unloaded_motor_has_the_free_speed():
     c = Configuration(off_balance_mass=0.0, eccentricity=0.0)
     ss = stationary_speeds(c)
-    assert ss.speeds.tolist() == pytest.approx([c.free_speed()])
+    mo = c.motor
+    w_free = c.voltage * mo.torque_constant / mo.resistance / (
+        mo.viscous_friction + mo.back_emf_constant * mo.torque_constant / mo.resistance)
+    assert ss.speeds.tolist() == pytest.approx([w_free], rel=1e-12)
     assert ss.stable.tolist() == [True]
 
 
