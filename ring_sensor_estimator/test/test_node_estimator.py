@@ -102,12 +102,15 @@ def test_saturated_accelerometer_flagged_no_crash(ros_process, rclpy_node):
                                          'sensor.range_g': 1.5})
     ests = Recorder(rclpy_node, StiffnessEstimate, 'estimate')
     diags = Recorder(rclpy_node, DiagnosticArray, '/diagnostics')
-    wait_for(rclpy_node, lambda: len([e for e in ests.msgs
-                                      if e.flags & StiffnessEstimate.FLAG_SATURATED]) >= 10, 40.0,
-             'saturated estimates')
+    def sat_ready():
+        # saturated estimates once a table for the source's configuration exists (before
+        # that, stiffness is NaN and FLAG_TABLE_STALE is set)
+        return [e for e in ests.msgs if e.flags & StiffnessEstimate.FLAG_SATURATED
+                and not e.flags & StiffnessEstimate.FLAG_TABLE_STALE]
+    wait_for(rclpy_node, lambda: len(sat_ready()) >= 10, 40.0, 'saturated estimates')
     sat = [e for e in ests.msgs if e.flags & StiffnessEstimate.FLAG_SATURATED]
     assert all(not e.valid for e in sat)
-    assert all(math.isfinite(e.stiffness) for e in sat[-5:])
+    assert all(math.isfinite(e.stiffness) for e in sat_ready())
     wait_for(rclpy_node, lambda: any(
         kv.key == 'saturated windows (total)' and int(kv.value) > 0
         for d in diags.msgs for s in d.status if 'estimator' in s.name for kv in s.values),
