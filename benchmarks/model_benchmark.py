@@ -7,8 +7,9 @@ Prints measured vs target, side by side with a baseline:
    full-ODE path (target <= 60 s) and the whole optimization end to end (target <= 10 s),
    both with the default (hybrid-free) ODE and with method='hybrid'.
 2. One ODE solve vs scipy solve_ivp LSODA at equal accuracy (0.1 % settled-speed error
-   against a scipy DOP853 rtol 1e-10 reference) on a sample of the same solves
-   (target >= 100x).
+   against a scipy DOP853 rtol 1e-10 reference) on a sample of the same solves spread
+   over the grid (default 48: every voltage, mass and eccentricity of Table 7 and 48
+   distinct NFL levels; LSODA side ~10-20 s) (target >= 100x).
 3. Steady-state (energy balance) map of 100,000 configurations (target < 1 s), baseline:
    numpy.roots on the same quintic per configuration.
 4. Streaming Simulator at 10 kHz in chunks of 100 samples (target < 30 % of a core).
@@ -77,9 +78,12 @@ def lsoda(c, rtol, T=2.0, w=0.2):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument('--sample', type=int, default=8, help='solves in the LSODA comparison')
+    ap.add_argument('--sample', type=int, default=48,
+                    help='solves in the LSODA comparison (>= 2, spread over the grid; default 48)')
     ap.add_argument('--quick', action='store_true', help='skip the LSODA tolerance scan')
     args = ap.parse_args()
+    if args.sample < 2:
+        ap.error('--sample must be >= 2')
     print(f'cores: {os.cpu_count()}   load average: {os.getloadavg()}   '
           f'numba threads: {__import__("numba").get_num_threads()}')
 
@@ -122,14 +126,22 @@ def main():
     print(f'\n2. one ODE solve vs scipy LSODA at equal accuracy ({args.sample} solves of the same grid;'
           ' CPU time of one thread, both sides)')
     rng = np.random.default_rng(0)
-    idx = rng.choice(r_ode.n_designs * r_ode.nfl.size, size=args.sample, replace=False)
+    # stratified sample: designs evenly spaced over the 240 (every V, m, l value occurs),
+    # NFL levels evenly spaced over 0..1 in a shuffled order (a Latin-hypercube pairing)
+    n_s = args.sample
+    di = np.round(np.linspace(0, r_ode.n_designs - 1, n_s)).astype(int)
+    nj = rng.permutation(np.round(np.linspace(0, r_ode.nfl.size - 1, n_s)).astype(int))
     configs = []
-    for k in idx:
-        i, j = divmod(int(k), r_ode.nfl.size)
+    for i, j in zip(di, nj):
         configs.append(Configuration(voltage=r_ode.voltage[i], off_balance_mass=r_ode.off_balance_mass[i],
                                      eccentricity=r_ode.eccentricity[i], system_mass=ring.system_mass,
                                      stiffness=float(ring.stiffness(r_ode.nfl[j])),
                                      damping=float(ring.skin_damping(r_ode.nfl[j]))))
+    sv = np.array([[c.voltage, c.off_balance_mass, c.eccentricity, c.stiffness] for c in configs])
+    print(f'  sample: {len(configs)} solves, {np.unique(di).size} designs '
+          f'({np.unique(sv[:, 0]).size} voltages, {np.unique(sv[:, 1]).size} masses, '
+          f'{np.unique(sv[:, 2]).size} eccentricities), {np.unique(nj).size} NFL levels, '
+          f'K {sv[:, 3].min():.0f}..{sv[:, 3].max():.0f} N/m')
     t0 = time.perf_counter()
     ref = np.array([dop853_reference(c) for c in configs])
     print(f'  reference: scipy DOP853 (Fortran dopri853 via scipy.integrate.ode), rtol 1e-10: '
@@ -148,6 +160,7 @@ def main():
         line(f'ours {label}', f'{dt * 1e3:.3f} ms/solve', '', f'max error {err * 100:.4f} %')
     rtols = [1e-4] if args.quick else [1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
     chosen = None
+    t_lsoda = time.perf_counter()
     for rtol in rtols:
         res = [lsoda(c, rtol) for c in configs]
         err = np.max(np.abs(np.array([r[0] for r in res]) / ref - 1))
@@ -159,6 +172,8 @@ def main():
     if chosen is None:
         chosen = (rtols[-1], dt, err)
     rtol, dt_l, err_l = chosen
+    print(f'  LSODA side: {len(rtols[:rtols.index(rtol) + 1])} tolerance(s) x {len(configs)} solves '
+          f'in {time.perf_counter() - t_lsoda:.1f} s wall')
     for label, (dt, err) in ours.items():
         ratio = dt_l / dt
         line(f'speed-up vs LSODA rtol {rtol:g} [{label.split(" (")[0]}]', f'{ratio:.0f}x', '>= 100x',
