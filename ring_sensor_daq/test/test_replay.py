@@ -172,3 +172,125 @@ def test_non_finite_float_wav_sample_is_refused(tmp_path):
     wavfile.write(p, 1000, data)
     with pytest.raises(DeviceError, match=r'sample 42, axis z: sample nan is not finite'):
         make_device('replay', file=str(p), channel_axes=('y', 'z')).open()
+
+
+# --- streamed parsing: blocks of BLOCK_BYTES, reproduced exactly across block boundaries
+
+TRICKY = ['0.1', '1e-320', '2.2250738585072011e-308', '9007199254740993', '-0.0', '.5',
+          '5.', ' +1.5 ', '1.5E+3', '4.9e-324', '0.30000000000000004', '1.7976931348623157e308',
+          '123456789012345678901234567890', '"2.5"']
+
+
+def test_csv_blocks_reproduce_every_sample_exactly(tmp_path, monkeypatch):
+    """Many small blocks (4 KiB), chunks that straddle them, blank and comment lines and
+    quoted values in the body: every value is the double Python's float() gives."""
+    from ring_sensor_daq.backends import replay
+    monkeypatch.setattr(replay, 'BLOCK_BYTES', 4096)
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal(6000) * 10.0 ** rng.integers(-300, 300, 6000)
+    cells = [repr(float(v)) for v in x] + TRICKY * 10
+    rng.shuffle(cells)
+    lines = ['# sample_rate: 1000', '# units: m/s^2', 'Z , t']
+    for k, cell in enumerate(cells):
+        lines.append(f'{cell},{k / 1000.0!r}')
+        if k % 777 == 5:
+            lines += ['', '# a note in the middle']
+    path = tmp_path / 'big.csv'
+    path.write_text('\n'.join(lines) + '\n')
+    assert path.stat().st_size > 20 * 4096
+    dev = make_device('replay', file=str(path), chunk_size=97, rate_factor=0)
+    dev.open()
+    chunks = read_all(dev)
+    assert check_contiguous(chunks) == len(cells) and not dev.failed
+    got = np.concatenate([c.samples[:, 0] for c in chunks])
+    expect = np.array([float(c.strip('"')) for c in cells])
+    assert got.tobytes() == expect.tobytes()          # bit-exact, sign of zero included
+    assert {len(c) for c in chunks[:-1]} == {97}
+
+
+def test_open_parses_only_the_first_block_and_a_later_defect_stops_just_before_it(
+        tmp_path, monkeypatch):
+    """A NaN far into the file does not fail open() (the file is not read yet); playback
+    delivers every sample before it, then stops with the line and axis in ``failed``."""
+    from ring_sensor_daq.backends import replay
+    monkeypatch.setattr(replay, 'BLOCK_BYTES', 4096)
+    values = [f'{1.65 + 0.001 * (k % 100)!r}' for k in range(5000)]
+    bad_row = 4321
+    values[bad_row] = 'nan'
+    path = tmp_path / 'late_nan.csv'
+    path.write_text('# sample_rate: 500\nz\n' + '\n'.join(values) + '\n')
+    dev = make_device('replay', file=str(path), chunk_size=100, rate_factor=0, loop=True)
+    dev.open()
+    assert not dev.failed
+    chunks = read_all(dev)
+    assert check_contiguous(chunks) == bad_row            # all before it, nothing after
+    np.testing.assert_array_equal(np.concatenate([c.samples[:, 0] for c in chunks]),
+                                  [float(v) for v in values[:bad_row]])
+    assert dev.finished and f'line {bad_row + 3}' in dev.failed and 'axis z' in dev.failed
+    assert dev.read_chunk(0.01) is None                   # stays stopped, even with loop
+
+
+def test_late_non_numeric_and_ragged_rows_stop_with_the_line(tmp_path, monkeypatch):
+    from ring_sensor_daq.backends import replay
+    monkeypatch.setattr(replay, 'BLOCK_BYTES', 2048)
+    for bad, what in (('banana,1', "non-numeric value 'banana' in column 'z'"),
+                      ('1.0', 'has 1 values')):
+        rows = ['1.5,2.5'] * 3000
+        rows[2500] = bad
+        path = tmp_path / 'late.csv'
+        path.write_text('# sample_rate: 1000\nz,y\n' + '\n'.join(rows) + '\n')
+        dev = make_device('replay', file=str(path), chunk_size=64, rate_factor=0)
+        dev.open()
+        chunks = read_all(dev)
+        assert sum(len(c) for c in chunks) == 2500
+        assert 'line 2503' in dev.failed and what in dev.failed, dev.failed
+
+
+def test_time_column_rate_checked_in_every_block(tmp_path, monkeypatch):
+    from ring_sensor_daq.backends import replay
+    monkeypatch.setattr(replay, 'BLOCK_BYTES', 2048)
+    t = np.arange(4000) / 800.0
+    t[3000:] += 0.5                                      # a jump in the recording's clock
+    path = tmp_path / 'tjump.csv'
+    path.write_text('t,z\n' + ''.join(f'{float(a)!r},1.6\n' for a in t))
+    dev = make_device('replay', file=str(path), chunk_size=50, rate_factor=0)
+    dev.open()
+    assert dev.sample_rate == pytest.approx(800.0, rel=1e-9)
+    chunks = read_all(dev)
+    assert sum(len(c) for c in chunks) == 3000
+    assert 'line 3002' in dev.failed and 'uniform sampling of 800 Hz' in dev.failed
+
+
+def test_loop_over_many_blocks_repeats_the_file_exactly(tmp_path, monkeypatch):
+    from ring_sensor_daq.backends import replay
+    monkeypatch.setattr(replay, 'BLOCK_BYTES', 1024)
+    monkeypatch.setattr(replay, 'WAV_BLOCK_FRAMES', 128)
+    n = 1000
+    path = tmp_path / 'loop.csv'
+    path.write_text('# sample_rate: 100\nz\n' + ''.join(f'{k}\n' for k in range(n)))
+    wav = tmp_path / 'loop.wav'
+    wavfile.write(wav, 100, np.arange(n, dtype=np.float32))
+    for f in (path, wav):
+        dev = make_device('replay', file=str(f), chunk_size=300, rate_factor=0, loop=True,
+                          units='m/s^2')
+        dev.open()
+        chunks = [dev.read_chunk(0.1) for _ in range(8)]      # 300, 300, 300, 100 per pass
+        assert [len(c) for c in chunks] == [300, 300, 300, 100] * 2
+        assert check_contiguous(chunks) == 2 * n
+        np.testing.assert_array_equal(np.concatenate([c.samples[:, 0] for c in chunks]),
+                                      np.concatenate([np.arange(n)] * 2))
+
+
+def test_late_non_finite_wav_sample_stops_just_before_it(tmp_path, monkeypatch):
+    from ring_sensor_daq.backends import replay
+    monkeypatch.setattr(replay, 'WAV_BLOCK_FRAMES', 256)
+    data = np.linspace(-1, 1, 3000, dtype=np.float32)
+    data[2222] = np.inf
+    p = tmp_path / 'late.wav'
+    wavfile.write(p, 1000, data)
+    dev = make_device('replay', file=str(p), chunk_size=100, rate_factor=0)
+    dev.open()
+    chunks = read_all(dev)
+    np.testing.assert_array_equal(np.concatenate([c.samples[:, 0] for c in chunks]),
+                                  data[:2222].astype(np.float64))
+    assert 'sample 2222, axis z' in dev.failed and 'not finite' in dev.failed
