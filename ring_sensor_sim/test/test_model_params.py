@@ -92,6 +92,15 @@ def test_configuration_derived_quantities():
     z = Configuration.with_damping_ratio(0.02, off_balance_mass=1e-3, eccentricity=2e-3,
                                          system_mass=19e-3, stiffness=2000.0)
     assert z.damping_ratio() == pytest.approx(0.02)
+    # rotating inertia m l^2 + J, and the vectorized forms other packages import
+    assert c.rotating_inertia() == pytest.approx(1e-3 * 2e-3 ** 2 + 5e-9, rel=1e-12)
+    from ring_sensor_sim.model import natural_frequency, rotating_inertia
+    K = np.array([100.0, 2000.0, 5000.0])
+    np.testing.assert_allclose(natural_frequency(K, 19e-3, 1e-3), np.sqrt(K / 20e-3), rtol=1e-15)
+    assert natural_frequency(2000.0, 19e-3, 1e-3) == c.natural_frequency()
+    np.testing.assert_allclose(rotating_inertia([1e-3, 2e-3], 2e-3, MotorParams(rotor_inertia=1e-8)),
+                               [1e-3 * 4e-6 + 1e-8, 2e-3 * 4e-6 + 1e-8], rtol=1e-15)
+    assert rotating_inertia(1e-3, 2e-3) == c.rotating_inertia()
 
 
 def test_beam_eq16_matches_the_thesis_span_list():

@@ -6,7 +6,8 @@ the energy-balance steady state and the thesis's analyses. See ring_sensor_sim/R
 
 from . import presets
 from .params import (G, STANDARD_GRAVITY, OFF_BALANCE_SETTINGS, RPM_PER_RAD_S, STIFFNESS_LEVELS, BeamParams,
-                     Configuration, ModelParameterError, MotorParams, RingParams)
+                     Configuration, ModelParameterError, MotorParams, RingParams,
+                     natural_frequency, rotating_inertia)
 from .schedule import Schedule
 from .dynamics import (SimChunk, Simulator, SpinUpResult, mechanical_energy, rhs,
                        spin_up_batch)
@@ -22,6 +23,7 @@ __all__ = [
     'SpinUpResult', 'spin_up_batch', 'rhs', 'mechanical_energy', 'stationary_speeds',
     'steady_map', 'spin_up_speed', 'spin_up', 'SpinUp', 'SteadyState', 'SteadyMap',
     'hysteresis', 'Hysteresis', 'response_amplitude', 'load_torque', 'drive_torque',
+    'natural_frequency', 'rotating_inertia',
 ]
 
 from . import studies  # noqa: E402  (analyses: motor curves, sweeps, optimization)

@@ -18,6 +18,7 @@ import numpy as np
 __all__ = [
     'ModelParameterError', 'MotorParams', 'Configuration', 'BeamParams', 'RingParams',
     'OFF_BALANCE_SETTINGS', 'STIFFNESS_LEVELS', 'G', 'STANDARD_GRAVITY', 'RPM_PER_RAD_S',
+    'natural_frequency', 'rotating_inertia',
 ]
 
 #: the thesis's rounded g, used where the thesis expresses accelerations in g [m/s^2]
@@ -175,6 +176,25 @@ class MotorParams:
         return (self.rotor_inertia + extra_inertia) / self.speed_damping()
 
 
+# ----------------------------------------------------------- derived quantities
+def natural_frequency(stiffness, system_mass, off_balance_mass=0.0):
+    """sqrt(K / (M + m)) [rad/s] of the vibrating mass (vectorized; ``system_mass`` is M of
+    Eq. 9, without m). The one definition behind :meth:`Configuration.natural_frequency`."""
+    K = np.asarray(stiffness, dtype=float)
+    Mt = np.asarray(system_mass, dtype=float) + np.asarray(off_balance_mass, dtype=float)
+    out = np.sqrt(K / Mt)
+    return out if out.ndim else float(out)
+
+
+def rotating_inertia(off_balance_mass, eccentricity, motor: 'MotorParams' = None):
+    """m l^2 + J [kg m^2]: inertia of the rotor with its off-balance mass about the shaft
+    (vectorized; J from ``motor``, default MotorParams()). The inertia of the averaged speed
+    equation (m l^2 + J) dw/dt = drive(w) - H(w) (model-notes section 7)."""
+    J = (motor if motor is not None else MotorParams()).rotor_inertia
+    out = np.asarray(off_balance_mass, dtype=float) * np.asarray(eccentricity, dtype=float) ** 2 + J
+    return out if out.ndim else float(out)
+
+
 # --------------------------------------------------------------------- configuration
 @dataclass(frozen=True)
 class Configuration:
@@ -217,7 +237,7 @@ class Configuration:
 
     def natural_frequency(self) -> float:
         """sqrt(K / (M + m)) [rad/s]."""
-        return math.sqrt(self.stiffness / self.total_mass)
+        return natural_frequency(self.stiffness, self.system_mass, self.off_balance_mass)
 
     def damping_ratio(self) -> float:
         """C / (2 sqrt(K (M + m))) (Eq. 19); inf when K == 0 and C > 0."""
@@ -228,7 +248,7 @@ class Configuration:
 
     def rotating_inertia(self) -> float:
         """m l^2 + J [kg m^2]."""
-        return self.off_balance_mass * self.eccentricity ** 2 + self.motor.rotor_inertia
+        return rotating_inertia(self.off_balance_mass, self.eccentricity, self.motor)
 
     def free_speed(self) -> float:
         """Unloaded motor speed at this voltage [rad/s]."""
