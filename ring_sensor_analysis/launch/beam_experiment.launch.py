@@ -28,13 +28,21 @@ def generate_launch_description():
                               description='schedule started at start-up ("" = none)'),
         DeclareLaunchArgument('clock_mode', default_value='real_time',
                               description='real_time | fast (fast publishes /clock)'),
+        DeclareLaunchArgument('max_real_time_factor', default_value='0.0',
+                              description='fast mode: at most this many times real time '
+                                          '(0 = unlimited)'),
         DeclareLaunchArgument('record', default_value='true', description='record a bag'),
         DeclareLaunchArgument('bag_path', default_value='beam_experiment_bag',
                               description='output bag directory (must not exist)'),
         Node(package='ring_sensor_sim', executable='beam_node', name='beam_node',
              namespace=namespace, output='screen',
-             parameters=[params_file, {'preset': LaunchConfiguration('preset'),
-                                       'clock_mode': LaunchConfiguration('clock_mode')}]),
+             parameters=[params_file, {
+                 'preset': LaunchConfiguration('preset'),
+                 'clock_mode': LaunchConfiguration('clock_mode'),
+                 'max_real_time_factor': LaunchConfiguration('max_real_time_factor'),
+                 # with the recorder on, stream only once it listens: the bag starts at sample 0
+                 'wait_for_subscribers': PythonExpression(
+                     ["1 if '", LaunchConfiguration('record'), "'.lower() == 'true' else 0"])}]),
         Node(package='ring_sensor_analysis', executable='record', name='recorder',
              namespace=namespace, output='screen',
              condition=IfCondition(LaunchConfiguration('record')),

@@ -47,7 +47,11 @@ def generate_launch_description():
                               description='output bag directory (must not exist)'),
         Node(package='ring_sensor_sim', executable='ring_node', name='ring_node',
              namespace=namespace, output='screen', condition=is_sim,
-             parameters=[params_file, {'preset': LaunchConfiguration('preset')}]),
+             parameters=[params_file, {
+                 'preset': LaunchConfiguration('preset'),
+                 # with the recorder on, stream only once it listens: the bag starts at sample 0
+                 'wait_for_subscribers': PythonExpression(
+                     ["1 if '", LaunchConfiguration('record'), "'.lower() == 'true' else 0"])}]),
         IncludeLaunchDescription(
             PythonLaunchDescriptionSource(os.path.join(daq_share, 'launch',
                                                        'daq_bringup.launch.py')),
