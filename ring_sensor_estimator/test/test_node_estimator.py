@@ -20,6 +20,7 @@ from node_helpers import (RING2, RELIABLE, Recorder, get_parameters, ros_args, s
 
 EST = '/estimator_node'
 RING = '/ring_node'
+BEAM_FRAME = 'beam_accel'   # beam_node's default accel_frame_id
 
 
 def start_pair(ros_process, ring_params, est_params=None):
@@ -192,3 +193,27 @@ def test_bad_startup_parameters_exit_2_naming_the_field(ros_process, arg, field)
     rc = proc.proc.wait(timeout=30)
     assert rc == 2
     assert field in proc.output() and 'bad parameter' in proc.output()
+
+
+def test_beam_stiffness_from_beam_node(ros_process, rclpy_node):
+    """Beam experiment #1 (0.75 V, setting #2) at 5000 N/m: one stationary speed on the
+    low branch; the 6 g accelerometer clips (~68 m/s^2, as the thesis saw on the beam),
+    so estimates are flagged SATURATED but the clip-aware fit still recovers K."""
+    beam = ros_process('ring_sensor_sim', 'beam_node', ros_args=['-p', 'stiffness:=5000.0'])
+    est = ros_process('ring_sensor_estimator', 'estimator_node',
+                      ros_args=['-p', 'source_node:=/beam_node', '-p', 'model:=beam'])
+    ests = Recorder(rclpy_node, StiffnessEstimate, 'estimate')
+    grip = Recorder(rclpy_node, WrenchStamped, 'grip_force')
+
+    def ready():
+        return [e for e in ests.msgs if not e.flags & StiffnessEstimate.FLAG_TABLE_STALE
+                and math.isfinite(e.stiffness)]
+    wait_for(rclpy_node, lambda: len(ready()) >= 15, 60.0, 'beam estimates')
+    for e in ready()[-10:]:
+        assert e.flags & ~StiffnessEstimate.FLAG_SATURATED == 0, e.flags
+        assert abs(e.stiffness - 5000.0) <= 3 * math.sqrt(e.stiffness_variance) + 0.005 * 5000.0
+        assert math.isnan(e.grip_force) and math.isnan(e.normalized_force_level)
+        assert e.branch == StiffnessEstimate.BRANCH_SUBCRITICAL
+        assert e.header.frame_id == BEAM_FRAME
+    assert len(grip) == 0                      # no grip wrench for the beam
+    assert beam.alive() and est.alive()
