@@ -174,3 +174,17 @@ def test_bad_batch_size_correlation_and_nfl_name_their_field():
         with pytest.raises(ModelParameterError) as ei:
             studies.optimize(method='energy', **kw)
         assert ei.value.field == field
+
+
+def test_sweeps_report_progress_in_steps():
+    calls = []
+    r = studies.beam_sweep(1, np.linspace(300.0, 12000.0, 160), duration=0.3,
+                           store_trace=False, progress=lambda d, n: calls.append((d, n)))
+    done = [d for d, _ in calls]
+    assert all(n == 160 for _, n in calls) and done[0] == 0 and done[-1] == 160
+    assert np.all(np.diff(done) > 0) and len(calls) >= 10     # the bar moves, ~1/50 steps
+    assert np.isfinite(r['speed']).all()
+    calls.clear()
+    studies.ring_sweep(1, np.linspace(0, 1, 5), method='energy',
+                       progress=lambda d, n: calls.append((d, n)))
+    assert calls == [(5, 5)]                                   # nothing to integrate

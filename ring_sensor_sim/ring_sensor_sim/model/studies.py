@@ -70,18 +70,21 @@ def to_jsonable(obj):
 
 # ------------------------------------------------------------------ solvers
 def _solve(params: dict, motor: MotorParams, method: str, duration: float,
-           progress: ProgressFn = None, chunk: int = 2048, store_trace: bool = False,
+           progress: ProgressFn = None, chunk: Optional[int] = None, store_trace: bool = False,
            **ode_kw) -> dict:
     """Settled spin-up speed etc. for broadcast parameter arrays.
 
     method 'ode': compiled RK4 spin-up of every point; 'energy': lowest stable root of the
     energy balance (quasi-static spin-up from rest, no transient); 'hybrid': energy
     balance where there is a single stable speed (every spin-up ends there), the ODE
-    where there are several (branch decided by the transient)."""
+    where there are several (branch decided by the transient). ``chunk``: ODE batch size
+    (None: 2048, or with ``progress`` about 1/50 of the integrated points, >= 16, so the
+    bar moves)."""
     if method not in ('ode', 'energy', 'hybrid'):
         raise ModelParameterError('method', method, "'ode', 'energy' or 'hybrid'")
-    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
-        raise ModelParameterError('chunk', chunk, 'integer >= 1 (ODE batch size)')
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer))
+                              or chunk < 1):
+        raise ModelParameterError('chunk', chunk, 'integer >= 1 (ODE batch size) or None')
     mkeys = [k for k in MOTOR_FIELDS if k in params]
     keys = list(FIELDS) + mkeys
     arrs = np.broadcast_arrays(*(np.asarray(params[k], dtype=float) for k in keys))
@@ -127,7 +130,10 @@ def _solve(params: dict, motor: MotorParams, method: str, duration: float,
         out['acceleration_amplitude'][gi[e]] = mp.acceleration_amplitude[idx, j][e]
         work.append((mo, gi[need]))
     trace = None
-    done = n - sum(w[1].size for w in work)
+    n_ode = sum(w[1].size for w in work)
+    done = n - n_ode
+    if chunk is None:
+        chunk = min(2048, max(16, -(-n_ode // 50))) if progress else 2048
     if progress:
         progress(done, n)
     for mo, sel in work:
