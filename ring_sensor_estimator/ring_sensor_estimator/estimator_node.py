@@ -178,7 +178,8 @@ class EstimatorNode(Node):
         cal = self._load_calibration(self._values['calibration_file'])
         # tables are computed in a spawned process: no GIL contention with the data path
         self.est = StiffnessEstimator(settings, calibration=cal,
-                                      builder=TableBuilder(use_process=True))
+                                      builder=TableBuilder(use_process=True),
+                                      defer_table=bool(self._values['source_node']))
 
         self._queue = queue.Queue(maxsize=int(self._values['queue_size']))
         self._config_q = []
@@ -292,6 +293,7 @@ class EstimatorNode(Node):
             self.get_logger().warning(
                 f'{self._source} did not answer within {SYNC_TIMEOUT:g} s: using this node\'s '
                 'own configuration parameters')
+            self._release_table()
             self._source_synced = True
             self._sync_timer.cancel()
             return
@@ -311,6 +313,7 @@ class EstimatorNode(Node):
             return
         if not names:
             self.get_logger().warning(f'{self._source} declares none of {", ".join(SHARED)}')
+            self._release_table()
             self._source_synced = True
             self._sync_timer.cancel()
             return
@@ -330,6 +333,7 @@ class EstimatorNode(Node):
             if pv.type != ParameterType.PARAMETER_NOT_SET:
                 values[name] = parameter_value_to_python(pv)
         self._apply_shared(values, 'startup sync')
+        self._release_table()
         self._source_synced = True
         self._sync_timer.cancel()
 
@@ -362,6 +366,11 @@ class EstimatorNode(Node):
             return
         self.get_logger().info(f'{why}: following {self._source}: ' +
                                ', '.join(f'{p.name}={p.value!r}' for p in params))
+
+    def _release_table(self):
+        """The configuration is settled: let the worker request the model table."""
+        with self._lock:
+            self._config_q.append((settings_from(self._values), self.est.calibration))
 
     # ----------------------------------------------------------------- data path
     def _queue_put(self, item):

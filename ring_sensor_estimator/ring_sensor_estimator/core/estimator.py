@@ -128,7 +128,10 @@ class Estimate:
 class StiffnessEstimator:
     """Chunks -> estimates. Not thread-safe: call push/configure from one thread."""
 
-    def __init__(self, settings=None, calibration=None, builder=None):
+    def __init__(self, settings=None, calibration=None, builder=None, defer_table=False):
+        """``defer_table``: do not request a model table until the first :meth:`configure`
+        (a node waiting for its source's configuration); estimates are TABLE_STALE."""
+        self._defer = bool(defer_table)
         self.settings = (settings or EstimatorSettings()).validate()
         self.builder = builder or TableBuilder()
         self.calibration = calibration
@@ -142,7 +145,8 @@ class StiffnessEstimator:
 
     # -- configuration ------------------------------------------------------------------
     def _apply(self, s, reset_window):
-        self.builder.request(s.table_spec())
+        if not self._defer:
+            self.builder.request(s.table_spec())
         self.grip = GripMapping(s.ring, s.full_scale_force) if s.model == 'ring' else None
         w_free = s.motor.free_speed(s.voltage)
         self.spectral = SpectralConfig(w_min=s.min_speed_fraction * w_free,
@@ -158,6 +162,7 @@ class StiffnessEstimator:
         (estimates carry FLAG_TABLE_STALE until it is ready) and drops the continuity
         prior; a new window length or rate restarts the window."""
         settings = settings.validate()
+        self._defer = False
         old = self.settings
         self.settings = settings
         if settings.table_spec() != old.table_spec():
