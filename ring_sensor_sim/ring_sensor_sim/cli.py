@@ -42,7 +42,12 @@ SIM_CHUNK = 1 << 18
 
 
 class CliError(Exception):
-    pass
+    """A missing flag: ``field`` names it (JSON error with value null)."""
+
+    def __init__(self, message: str, field: Optional[str] = None, allowed: Optional[str] = None):
+        super().__init__(message)
+        self.field = field
+        self.allowed = allowed
 
 
 class JsonArgumentParser(argparse.ArgumentParser):
@@ -181,12 +186,13 @@ def config_from_args(args) -> Configuration:
     missing = [f for f in CONFIG_FIELDS if f not in base]
     if missing:
         raise CliError('missing ' + ', '.join('--' + m.replace('_', '-') for m in missing)
-                       + ' (or give --preset)')
+                       + ' (or give --preset)', missing[0], 'required unless --preset is given')
     if args.damping_ratio is not None:
         base.pop('damping', None)
         return Configuration.with_damping_ratio(args.damping_ratio, motor=motor, **base)
     if 'damping' not in base:
-        raise CliError('missing --damping or --damping-ratio (or give --preset)')
+        raise CliError('missing --damping or --damping-ratio (or give --preset)', 'damping',
+                       '--damping or --damping-ratio required unless --preset is given')
     return Configuration(motor=motor, **base)
 
 
@@ -391,7 +397,8 @@ def cmd_sweep(args) -> dict:
                                progress=prog, **kw)
     elif study == 'sensitivity':
         if not args.parameter:
-            raise CliError('sweep --study sensitivity needs --parameter')
+            raise CliError('sweep --study sensitivity needs --parameter', 'parameter',
+                           'one of ' + ', '.join(f for f in studies.SWEEP_FIELDS if f != 'stiffness'))
         vals = parse_values(args.values, 'values') if args.values else None
         K = parse_values(args.stiffness, 'stiffness') if args.stiffness else None
         base = presets.sensitivity_base(motor=motor)
@@ -406,7 +413,8 @@ def cmd_sweep(args) -> dict:
     elif study == 'hysteresis':
         from .model import hysteresis
         if not (args.parameter and args.values):
-            raise CliError('sweep --study hysteresis needs --parameter and --values')
+            raise CliError('sweep --study hysteresis needs --parameter and --values',
+                           'values' if args.parameter else 'parameter', 'required for hysteresis')
         exp = presets.beam_experiment(args.experiment, motor=motor)
         c = exp.configuration(args.level if args.level is not None else 1500.0)
         r = hysteresis(c, args.parameter, parse_values(args.values, 'values')).as_dict()
@@ -557,7 +565,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         return _fail({'error': str(e), 'field': e.field, 'value': to_jsonable(v),
                       'allowed': e.allowed})
     except CliError as e:
-        return _fail({'error': str(e), 'field': None, 'value': None, 'allowed': None})
+        return _fail({'error': str(e), 'field': e.field, 'value': None, 'allowed': e.allowed})
     except OSError as e:
         return _fail({'error': str(e), 'field': 'output', 'value': None, 'allowed': 'a writable path'})
     try:

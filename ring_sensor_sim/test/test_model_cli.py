@@ -118,6 +118,10 @@ RING = ('--preset', 'ring1')
     (('steady', '--voltage'), 'voltage'),
     (('steady', *RING, '--damping', '1', '--damping-ratio', '0.1'), 'damping_ratio'),
     (('frobnicate',), 'cmd'),
+    # missing flags name the flag too
+    (('steady', '--voltage', '0.75'), 'off_balance_mass'),
+    (('sweep', '--study', 'sensitivity'), 'parameter'),
+    (('sweep', '--study', 'hysteresis', '--parameter', 'stiffness'), 'values'),
 ])
 def test_bad_inputs_give_a_json_error_naming_the_field(capsys, argv, field):
     rc, out, err = run(capsys, *argv, '--quiet') if argv[0] in ('optimize', 'sweep') and \
