@@ -7,10 +7,11 @@ Lifecycle:
   missing device/driver/package fails the transition with an error naming it), creates
   the lifecycle publishers ``accel`` (AccelChunk, reliable keep-last 50, like the
   simulator) and ``motor_state`` (MotorState, sensor-data QoS) and starts the reader
-  thread. While inactive, chunks are read (device health, clock mapping) but not
-  published.
-* activate: publishes every chunk; drives the motor voltage where the backend can.
-* deactivate: stops publishing; motor voltage to 0 V.
+  thread. While inactive, a live device is read (device health, clock mapping) but
+  nothing is published; a replay is *held*: the file is not consumed until activate.
+* activate: publishes every chunk; drives the motor voltage where the backend can; a
+  replay starts (or continues) at its next unpublished sample.
+* deactivate: stops publishing; motor voltage to 0 V; a replay is held again.
 * cleanup / shutdown: stops the reader, motor to 0 V, closes the device, destroys the
   publishers.
 
@@ -196,6 +197,7 @@ class DaqNode(LifecycleNode):
         self._motor_seq = 0
         self._device_state = 'closed'
         self._last_error = ''
+        self._failed_logged = ''
         self._rate = 0.0
         self._reset_counters()
         errors = self._validate(self._values())
@@ -419,6 +421,8 @@ class DaqNode(LifecycleNode):
         if v['motor_state_rate'] > 0:
             self.motor_timer = self.create_timer(1.0 / v['motor_state_rate'],
                                                  self._publish_motor_state)
+        if device.holds_while_inactive:
+            device.hold()            # replay: nothing is consumed before activate
         self.streamer = DeviceStreamer(
             device, on_data=self._on_data, on_attach=self._on_attach,
             on_detach=self._on_detach, on_error=self._on_device_error,
@@ -427,14 +431,25 @@ class DaqNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         ret = super().on_activate(state)
-        self._active = True
-        self._state = 'active'
+        with self._lock:
+            self._active = True
+            self._state = 'active'
+            dev = self.device
+            if dev is not None and dev.holds_while_inactive and dev.held:
+                if self.timeline is not None:
+                    self.timeline.resume()      # stamps catch up, index stays contiguous
+                dev.release()
         self._apply_voltage(self._p('voltage'))
         self.get_logger().info('active: publishing accel')
         return ret
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self._active = False
+        with self._lock:
+            # hold a replay first; a chunk already read goes back to it (_on_data), and one
+            # being published finishes before the publishers are deactivated (the lock)
+            if self.device is not None and self.device.holds_while_inactive:
+                self.device.hold()
+            self._active = False
         self._apply_voltage(0.0)
         self._state = 'inactive'
         return super().on_deactivate(state)
@@ -517,8 +532,11 @@ class DaqNode(LifecycleNode):
     def _on_data(self, chunk):
         """Reader thread: convert, map the time, publish (when active)."""
         with self._lock:
-            conv, tl = self.converter, self.timeline
+            conv, tl, dev = self.converter, self.timeline, self.device
             if conv is None or tl is None:
+                return
+            if not self._active and dev is not None and dev.holds_while_inactive:
+                dev.unread(chunk)    # replay: read as the node deactivated; deliver later
                 return
             host = self._ros_now() - (time.monotonic() - chunk.host_time)
             m = tl.map(chunk.first_sample_index, len(chunk), chunk.sample_rate, host)
@@ -553,8 +571,7 @@ class DaqNode(LifecycleNode):
             msg.saturated_count = out.saturated_count
             self._accel_seq += 1
             self._c['chunks_published'] += 1
-            pub = self.accel_pub
-        pub.publish(msg)
+            self.accel_pub.publish(msg)   # under the lock: on_deactivate waits for it
 
     def _publish_motor_state(self):
         if not self._active or self.motor_pub is None:
@@ -598,6 +615,13 @@ class DaqNode(LifecycleNode):
             if v['backend'] == 'replay':
                 expected = expected * v['replay.rate'] if v['replay.rate'] > 0 else 0.0
             dev = self.device
+            held = bool(dev is not None and dev.holds_while_inactive and dev.held)
+            if held:
+                expected = 0.0            # a held replay reads nothing, on purpose
+            failed = str(getattr(dev, 'failed', '') or '')
+            if failed and failed != self._failed_logged:
+                self._failed_logged = failed
+                self.get_logger().error(f'replay stopped: {failed}')
             st = DiagnosticStatus()
             st.name = f'{self.get_fully_qualified_name()}: DAQ'
             st.hardware_id = dev.describe() if dev is not None else v['backend']
@@ -610,6 +634,8 @@ class DaqNode(LifecycleNode):
             elif self._device_state == 'lost':
                 st.level = DiagnosticStatus.ERROR
                 st.message = f'device lost, re-opening: {self._last_error}'
+            elif failed:
+                st.level, st.message = DiagnosticStatus.ERROR, f'replay stopped: {failed}'
             elif finished:
                 st.level, st.message = DiagnosticStatus.WARN, 'replay finished'
             else:
@@ -628,7 +654,8 @@ class DaqNode(LifecycleNode):
                     problems.append(f'rate {achieved:.0f} Hz, expected {expected:.0f} Hz')
                 st.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
                 st.message = (', '.join(problems) if problems else 'streaming') + \
-                    ('' if self._active else ' (inactive: not publishing)')
+                    ('' if self._active else ' (inactive: replay held until activate)'
+                     if held else ' (inactive: not publishing)')
             values = dict(lifecycle_state=self._state, backend=v['backend'],
                           device_state=self._device_state,
                           achieved_sample_rate=f'{achieved:.1f}',

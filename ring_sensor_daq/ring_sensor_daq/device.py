@@ -88,6 +88,11 @@ class Device:
 
     name = 'device'
     supports_voltage = False
+    #: False (live hardware): the driver keeps reading while its node is inactive, to keep
+    #: the device healthy (no buffer overrun) and the clock mapping current; what is read
+    #: then is not published. True (replay): the device supports hold()/release()/unread()
+    #: and the driver holds it while inactive, so no recorded sample is consumed unseen.
+    holds_while_inactive = False
 
     def __init__(self):
         self.stats = DeviceStats()

@@ -15,6 +15,9 @@ its last sample. :class:`Timeline` maps both:
   offset is re-estimated and the index continues after the last published one, jumping
   forward by the time that passed, so consumers see a gap of the right length, never an
   index or a stamp going backwards.
+* A device paused on purpose without losing samples (a replay held while its node is
+  inactive) calls :meth:`Timeline.resume`: the next chunk moves the offset forward to
+  the observed one (stamps jump to the present) while the index stays contiguous.
 """
 
 from dataclasses import dataclass
@@ -41,6 +44,12 @@ class Timeline:
         self._last_host = None
         self._rate = None
         self._force = False
+        self._resume = False
+
+    def resume(self):
+        """The device paused without losing samples: catch the stamps up on the next chunk,
+        keep the index contiguous (no gap)."""
+        self._resume = True
 
     def reanchor(self):
         """The device was re-opened (or restarted): re-estimate on the next chunk."""
@@ -69,12 +78,15 @@ class Timeline:
             self._rate = rate
         else:
             gap = device_index - self._dev_next
-            if observed < self.offset:
+            if self._resume:
+                self.offset = max(self.offset, observed)
+            elif observed < self.offset:
                 self.offset = max(observed, self.offset - self.max_step)
             else:
                 dt = max(0.0, host_ros_time - self._last_host)
                 self.offset = min(observed, self.offset + self.drift * dt)
             stamp = device_index / rate + self.offset
+        self._resume = False
         if self._last_stamp is not None and stamp <= self._last_stamp:
             stamp = self._last_stamp + 1e-9          # never backwards
         index = device_index + self._base

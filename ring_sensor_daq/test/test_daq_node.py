@@ -114,11 +114,15 @@ def test_lifecycle_through_change_state(ros_process, rclpy_node, replay_csv):
     assert c.accel == []                                 # inactive: nothing published
     assert spin_until(rclpy_node, lambda: c.last_diag() is not None and
                       values(c.last_diag())['lifecycle_state'] == 'inactive', 5)
+    st = c.last_diag()          # the replay is held: nothing of the file consumed unseen
+    assert values(st)['samples'] == '0' and values(st)['not_published_inactive'] == '0'
+    assert 'held' in st.message and st.level == DiagnosticStatus.OK, st.message
 
     assert c.transition(Transition.TRANSITION_ACTIVATE)
     assert c.state() == State.PRIMARY_STATE_ACTIVE
     assert spin_until(rclpy_node, lambda: len(c.accel) >= 15, 10), proc.output()
     msgs = list(c.accel)
+    assert msgs[0].first_sample_index == 0 and msgs[0].sequence == 0   # the file's start
     for a, b in zip(msgs, msgs[1:]):
         assert b.sequence == a.sequence + 1
         assert b.first_sample_index == a.first_sample_index + len(a.z)
@@ -131,7 +135,6 @@ def test_lifecycle_through_change_state(ros_process, rclpy_node, replay_csv):
     assert m.vibration_axis == AccelChunk.AXIS_Z and len(m.x) == 0 and len(m.y) == 0
     assert m.range == pytest.approx(6 * STANDARD_GRAVITY, rel=1e-6)
     for msg in msgs:
-        # inactive reading advanced the index; the file's sample at that position:
         idx = msg.first_sample_index
         expect = ((volts[idx:idx + len(msg.z)] - 1.65) / SENS6 * STANDARD_GRAVITY)
         np.testing.assert_allclose(np.asarray(msg.z), expect, rtol=1e-6, atol=1e-5)
@@ -146,6 +149,26 @@ def test_lifecycle_through_change_state(ros_process, rclpy_node, replay_csv):
     n = len(c.accel)
     c.spin(0.7)
     assert len(c.accel) == n                             # stopped publishing
+    # re-activation continues with the next sample of the file: nothing skipped while
+    # inactive, the index contiguous, the stamps caught up with the pause
+    assert c.transition(Transition.TRANSITION_ACTIVATE)
+    t_act = rclpy_node.get_clock().now().nanoseconds * 1e-9
+    assert spin_until(rclpy_node, lambda: len(c.accel) >= n + 5, 10)
+    msgs = list(c.accel)
+    for a, b in zip(msgs, msgs[1:]):
+        assert b.sequence == a.sequence + 1
+        assert b.first_sample_index == a.first_sample_index + len(a.z)
+        assert (b.header.stamp.sec, b.header.stamp.nanosec) > \
+            (a.header.stamp.sec, a.header.stamp.nanosec)
+    resumed = msgs[n]
+    idx = resumed.first_sample_index
+    np.testing.assert_allclose(np.asarray(resumed.z),
+                               (volts[idx:idx + len(resumed.z)] - 1.65) / SENS6 *
+                               STANDARD_GRAVITY, rtol=1e-6, atol=1e-5)
+    t_resumed = resumed.header.stamp.sec + resumed.header.stamp.nanosec * 1e-9
+    assert t_resumed == pytest.approx(t_act, abs=0.3)    # not the ~1.3 s old clock
+    assert c.transition(Transition.TRANSITION_DEACTIVATE)
+    n = len(c.accel)
     assert c.transition(Transition.TRANSITION_CLEANUP)
     assert c.state() == State.PRIMARY_STATE_UNCONFIGURED
     assert c.transition(Transition.TRANSITION_CONFIGURE)   # configurable again
@@ -234,7 +257,8 @@ def test_bad_replay_file_fails_configure_with_the_reason_on_diagnostics(ros_proc
             f.write(f'# sample_rate: {line}\nz\n' + '1.65\n' * 50)
     proc = ros_process('ring_sensor_daq', 'daq_node', ros_args=[
         '-r', f'__ns:={ns}', '-p', 'backend:=replay', '-p', f"replay.file:={files['abc']}",
-        '-p', 'sample_rate:=0.0', '-p', 'replay.rate:=0.0', '-p', 'diagnostics_period:=0.1'])
+        '-p', 'sample_rate:=0.0', '-p', 'replay.rate:=20.0', '-p', 'chunk_size:=1000',
+        '-p', 'diagnostics_period:=0.1'])
     c = Client(rclpy_node, ns)
     for name, path in files.items():
         assert c.set('replay.file', path).successful
@@ -250,6 +274,31 @@ def test_bad_replay_file_fails_configure_with_the_reason_on_diagnostics(ros_proc
     assert proc.alive()
     log = proc.output()
     assert all(f'configure failed: replay file {p!r}' in log for p in files.values()), log
+
+    # a NaN beyond the first parsed block (configure reads only that): every sample
+    # before it is published, none after, and the reason is on diagnostics and in the log
+    bad_row, late = 40000, str(tmp_path / 'late_nan.csv')
+    rows = [f'{1.65 + 1e-3 * (k % 100)!r}' for k in range(bad_row + 3000)]
+    rows[bad_row] = 'nan'
+    with open(late, 'w') as f:
+        f.write(f'# sample_rate: {RATE}\nz\n' + '\n'.join(rows) + '\n')
+    assert sum(len(r) + 1 for r in rows[:bad_row]) > 2 ** 18      # beyond the first block
+    assert c.set('replay.file', late).successful
+    assert c.transition(Transition.TRANSITION_CONFIGURE), proc.output()
+    assert c.transition(Transition.TRANSITION_ACTIVATE)
+    assert spin_until(rclpy_node, lambda: c.last_diag() is not None and
+                      'replay stopped' in c.last_diag().message, 10), \
+        [st.message for _, st in c.diag[-3:]]
+    st = c.last_diag()
+    assert st.level == DiagnosticStatus.ERROR
+    assert f'line {bad_row + 3}' in st.message and 'not finite' in st.message, st.message
+    c.spin(0.3)
+    assert [m.sequence for m in c.accel] == list(range(len(c.accel)))    # none lost
+    got = np.concatenate([np.asarray(m.z) for m in c.accel])
+    assert got.size == bad_row and np.all(np.isfinite(got))
+    expect = (np.array([float(r) for r in rows[:bad_row]]) - 1.65) / SENS6 * STANDARD_GRAVITY
+    np.testing.assert_allclose(got, expect, rtol=1e-6, atol=1e-5)
+    assert 'replay stopped' in proc.output()
 
 
 def test_unexpected_backend_exception_fails_configure_with_a_reason(rclpy_node, tmp_path,

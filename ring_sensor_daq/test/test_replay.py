@@ -294,3 +294,38 @@ def test_late_non_finite_wav_sample_stops_just_before_it(tmp_path, monkeypatch):
     np.testing.assert_array_equal(np.concatenate([c.samples[:, 0] for c in chunks]),
                                   data[:2222].astype(np.float64))
     assert 'sample 2222, axis z' in dev.failed and 'not finite' in dev.failed
+
+
+def test_hold_consumes_nothing_and_release_starts_at_the_next_sample(tmp_path):
+    """The node holds a replay while inactive: nothing is read; released, it continues
+    with the next sample, paced from the release; an unread chunk comes back first."""
+    path = tmp_path / 'rec.csv'
+    path.write_text('# sample_rate: 1000\nz\n' + ''.join(f'{k}\n' for k in range(400)))
+    dev = make_device('replay', file=str(path), chunk_size=50, rate_factor=1.0,
+                      units='m/s^2')
+    assert dev.holds_while_inactive
+    dev.open()
+    dev.hold()
+    t_end = time.monotonic() + 0.3
+    while time.monotonic() < t_end:          # 0.3 s held = 300 samples not consumed
+        assert dev.read_chunk(0.05) is None
+    dev.release()
+    t0 = time.monotonic()
+    first = dev.read_chunk(0.2)
+    assert first.first_sample_index == 0 and first.samples[0, 0] == 0.0
+    # paced from the release (due one chunk period = 50 ms later), not a burst of the
+    # 0.3 s spent held
+    assert time.monotonic() - t0 >= 0.045
+    dev.unread(first)
+    again = dev.read_chunk(0.05)
+    assert again is first
+    nxt = dev.read_chunk(0.2)
+    assert nxt.first_sample_index == 50
+    dev.hold()
+    assert dev.read_chunk(0.01) is None
+    dev.release()
+    rest = read_all(dev)
+    assert check_contiguous([first, nxt] + rest) == 400
+    np.testing.assert_array_equal(np.concatenate([c.samples[:, 0] for c in
+                                                  [first, nxt] + rest]), np.arange(400))
+    assert dev.stats.samples_received == 400

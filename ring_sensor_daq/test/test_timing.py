@@ -77,3 +77,24 @@ def test_dropped_frames_show_as_index_gap_without_reanchor():
     m2 = tl.map(3 * N, N, RATE, 10.0 + 3 * PERIOD)     # two frames lost in transport
     assert not m2.reanchored and m2.gap == 2 * N and m2.index == 3 * N
     assert abs((m2.stamp - m1.stamp) - 3 * PERIOD) < 1e-9
+
+
+def test_resume_after_a_pause_keeps_the_index_and_catches_the_stamps_up():
+    """A replay held for 2 s while inactive lost nothing: the index continues without a
+    gap, the stamps jump to the present (not 2 s behind), never backwards."""
+    tl = Timeline()
+    before, _ = run(tl, 20, jitter=0.0)
+    tl.resume()
+    pause = 2.0
+    after, truth = run(tl, 20, t0=1000.0 + pause, start_index=20 * N, jitter=0.0)
+    assert after[0].index == before[-1].index + N and after[0].gap == 0
+    assert not after[0].reanchored and all(m.gap == 0 for m in after)
+    s = stamps(before + after)
+    assert np.all(np.diff(s) > 0)
+    # true first-sample times of the resumed stream, plus the 4 ms minimum latency
+    np.testing.assert_allclose(stamps(after) - truth, 0.004, atol=1e-6)
+    # without resume() the stamps would lag the present by the pause (slew 200 ppm)
+    tl2 = Timeline()
+    run(tl2, 20, jitter=0.0)
+    lag, truth2 = run(tl2, 5, t0=1000.0 + pause, start_index=20 * N, jitter=0.0)
+    assert np.all(truth2 - stamps(lag) > 0.9 * pause)

@@ -331,7 +331,13 @@ class WavReader:
 
 
 class ReplayDevice(Device):
+    """Replay of a recording. ``hold()`` pauses it (nothing is read, nothing consumed),
+    ``release()`` resumes at the next sample with the pacing restarted from now, and
+    ``unread(chunk)`` puts the last chunk back to be delivered again first: the node holds
+    the replay while inactive and puts back a chunk that raced with a deactivation."""
+
     name = 'replay'
+    holds_while_inactive = True
 
     def __init__(self, file='', sample_rate=None, chunk_size=100, rate_factor=1.0,
                  loop=False, units=None, channel_axes=None, wav_full_scale=10.0):
@@ -349,6 +355,8 @@ class ReplayDevice(Device):
         self.finished = False
         self.failed = ''
         self._reader = None
+        self._held = False
+        self._unread = None
         if self.chunk_size < 1:
             raise DeviceError(f'chunk_size={chunk_size} is invalid: allowed >= 1')
         if not self.rate_factor >= 0:
@@ -390,6 +398,25 @@ class ReplayDevice(Device):
         self.finished = False
         self.failed = ''
 
+    def hold(self):
+        self._held = True
+
+    def release(self):
+        if self._held and self._reader is not None and self.rate_factor > 0:
+            # pace from now on: the next chunk is due one chunk period after the release
+            self._t0 = time.monotonic() - self._emitted / (self.sample_rate * self.rate_factor)
+        self._held = False
+
+    @property
+    def held(self):
+        return self._held
+
+    def unread(self, chunk):
+        """Deliver ``chunk`` (the one just read) again on the next read."""
+        self._unread = chunk
+        self.stats.samples_received -= len(chunk)
+        self.stats.frames_ok -= 1
+
     def _close(self):
         if self._reader is not None:
             self._reader.close()
@@ -421,6 +448,15 @@ class ReplayDevice(Device):
         return out
 
     def _read(self, timeout):
+        if self._held:
+            time.sleep(timeout)
+            return None
+        if self._unread is not None:
+            chunk, self._unread = self._unread, None
+            chunk.host_time = time.monotonic()
+            self.stats.samples_received += len(chunk)
+            self.stats.frames_ok += 1
+            return chunk
         if self.finished:
             time.sleep(timeout)
             return None
