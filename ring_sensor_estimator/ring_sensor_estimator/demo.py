@@ -3,9 +3,10 @@
     source scripts/env.sh
     python -m ring_sensor_estimator.demo [--setting 2] [--png demo.png] [--seconds 12]
 
-Starts ``ring_node`` with the ``ring_grip`` preset (one squeeze: NFL 0 -> 1 -> 0 over 10 s,
-sensor model on) and ``estimator_node`` following it (``source_node``), each in its own
-process group on a private ROS domain, records ``estimate`` and ``ground_truth``, prints the
+Starts ``ring_node`` and ``estimator_node`` following it (``source_node``), each in its own
+process group on a private ROS domain; once data flows and the estimator has its model
+table, plays the ``ring_grip`` preset (one squeeze: NFL 0 -> 1 -> 0 over 10 s, sensor model
+on) through ``/ring_node/load_preset``, records ``estimate`` and ``ground_truth``, prints the
 RMS errors of stiffness and grip force (all estimates, and valid ones only) and plots
 estimated against true grip force and stiffness to a PNG. Ctrl-C ends everything.
 """
@@ -59,6 +60,7 @@ def main(argv=None):
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from ring_sensor_msgs.msg import GroundTruth, StiffnessEstimate
+    from ring_sensor_msgs.srv import LoadPreset
 
     procs = []
     est_msgs, truth = [], []
@@ -75,11 +77,27 @@ def main(argv=None):
         time.sleep(2.0)     # let the estimator build its first table before data arrives
         procs.append(subprocess.Popen(
             [_exe('ring_sensor_sim', 'ring_node'), '--ros-args', '-p', f'off_balance_mass:={m!r}',
-             '-p', f'eccentricity:={l!r}', '-p', 'preset:=ring_grip'],
+             '-p', f'eccentricity:={l!r}'],
             env=env, start_new_session=True, stdout=open(os.path.join(log_dir, 'ring_node.log'), 'wb'),
             stderr=subprocess.STDOUT))
+        print(f'demo: ring #{args.setting} grip preset, recording {args.seconds:g} s from the first '
+              f'ground truth (logs in {log_dir}) ...')
+        # wait until both streams reach us and the estimator has its table, then start the
+        # squeeze through the ring_node's load_preset service, so the whole of it is recorded
+        start_deadline = time.monotonic() + 60.0
+        while time.monotonic() < start_deadline and not (
+                truth and any(e.flags & StiffnessEstimate.FLAG_TABLE_STALE == 0 for e in est_msgs[-5:])):
+            rclpy.spin_once(node, timeout_sec=0.05)
+        cli = node.create_client(LoadPreset, '/ring_node/load_preset')
+        if not cli.wait_for_service(timeout_sec=20.0):
+            print('demo: /ring_node/load_preset not available')
+            return 1
+        fut = cli.call_async(LoadPreset.Request(name='ring_grip', start=True))
+        while not fut.done():
+            rclpy.spin_once(node, timeout_sec=0.05)
+        print(f'demo: {fut.result().message}')
+        del est_msgs[:], truth[:]
         end = time.monotonic() + args.seconds
-        print(f'demo: ring #{args.setting} grip preset, recording {args.seconds:g} s (logs in {log_dir}) ...')
         while time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
         node.destroy_node()

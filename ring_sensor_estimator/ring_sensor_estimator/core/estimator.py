@@ -250,8 +250,10 @@ class StiffnessEstimator:
                 w_inv = tone.frequency_end + tau * used
                 var_inv = (tone.frequency_end_variance + tau * tau * tone.chirp_rate_variance
                            + 2.0 * tau * tone.cov_end_chirp + (tau * min(abs(rate), band)) ** 2)
+            rate_now = tone.chirp_rate if np.isfinite(tone.chirp_rate) else 0.0
             inv = invert(table, w_inv, var_inv, tone.amplitude,
-                         tone.amplitude_variance, prior=prior, time_now=stamp, config=s.inversion)
+                         tone.amplitude_variance, prior=prior, time_now=stamp, config=s.inversion,
+                         speed_rate=rate_now)
             e.quasi_static_frequency = w_inv
             self._var_inv = var_inv
             e.frequency_end, e.chirp_rate = tone.frequency_end, tone.chirp_rate
@@ -263,7 +265,7 @@ class StiffnessEstimator:
             e.branch = inv.branch
             clean = not (inv.flags & (FLAG_AMBIGUOUS | FLAG_OUT_OF_RANGE | FLAG_NO_SIGNAL))
             if clean and not (flags & FLAG_TABLE_STALE) and np.isfinite(inv.stiffness_variance):
-                self._prior = inv.prior(stamp, w_inv)
+                self._prior = inv.prior(stamp, w_inv, rate_now)
             if self.grip is not None and np.isfinite(inv.stiffness):
                 g = self.grip.from_stiffness(inv.stiffness, inv.stiffness_variance)
                 flags |= g.flags

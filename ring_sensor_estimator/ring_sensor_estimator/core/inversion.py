@@ -393,6 +393,7 @@ class Prior:
     curve: int = -1
     piece: int = -1
     speed: float = float('nan')
+    speed_rate: float = 0.0        # [rad/s^2] d(speed)/dt at the previous estimate
 
 
 @dataclass
@@ -410,8 +411,9 @@ class Inversion:
     piece: int = -1
     candidates: list = field(default_factory=list)   # [(K, score, branch)] for diagnostics
 
-    def prior(self, t, speed=float('nan')):
-        return Prior(self.stiffness, self.stiffness_variance, t, self.curve, self.piece, speed)
+    def prior(self, t, speed=float('nan'), speed_rate=0.0):
+        return Prior(self.stiffness, self.stiffness_variance, t, self.curve, self.piece, speed,
+                     speed_rate if np.isfinite(speed_rate) else 0.0)
 
 
 def _crossings(c, w):
@@ -431,11 +433,13 @@ def _interp(arr, i, t):
 
 
 def invert(table, frequency, frequency_variance, amplitude=float('nan'),
-           amplitude_variance=float('nan'), prior=None, time_now=None, config=None):
+           amplitude_variance=float('nan'), prior=None, time_now=None, config=None,
+           speed_rate=0.0):
     """Stiffness from a measured motor frequency [rad/s] and amplitude [m/s^2].
 
     prior: :class:`Prior` of the previous estimate (or None); time_now [s] for its rate
-    limit. Returns :class:`Inversion`.
+    limit; speed_rate [rad/s^2] the measured d(speed)/dt (lets the continuity rule accept a
+    pass through the dip between two estimates). Returns :class:`Inversion`.
     """
     cfg = config or InversionConfig()
     out = Inversion()
@@ -537,8 +541,11 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
                         tol_c = float(np.max(c.speed_tolerance)) if c.speed_tolerance is not None else 0.0
                         sd_c = np.sqrt(var_w + ((cfg.speed_tolerance + tol_c) * w) ** 2)
                         tol = cfg.dip_tolerance * wext + 3.0 * sd_c
-                        if abs(w - wext) <= tol or (np.isfinite(prior.speed)
-                                                    and abs(prior.speed - wext) <= tol):
+                        # the speed may have passed the extremum between the estimates
+                        # if it was heading there fast enough (|rate| dt) or is there now
+                        reach = abs(prior.speed_rate) * dt + abs(speed_rate) * dt
+                        if abs(w - wext) <= tol + abs(speed_rate) * dt or (
+                                np.isfinite(prior.speed) and abs(prior.speed - wext) <= tol + reach):
                             near_dip = True
                 if not near_dip:
                     score += cfg.switch_penalty
@@ -579,6 +586,12 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
     return out
 
 
+def _warm_up():
+    """Run in a builder process: load and exercise the model's compiled kernels."""
+    build_table(TableSpec(n_points=16, ode_points=2))
+    return True
+
+
 class TableBuilder:
     """Builds tables in a background thread; :meth:`request` never blocks.
 
@@ -594,6 +607,10 @@ class TableBuilder:
         self._builder = builder
         self._use_process = bool(use_process) and builder is build_table
         self._pool = None
+        if self._use_process:
+            # start the worker process now and let it load the model (numba caches) while
+            # the caller is still discovering its source: the first real table is then quick
+            self._get_pool().submit(_warm_up)
         self._on_ready = on_ready
         self._lock = threading.Condition()
         self._wanted = None
@@ -678,13 +695,16 @@ class TableBuilder:
                 if current:
                     self._publish(refined)
 
-    def _in_process(self, fn, *args):
+    def _get_pool(self):
         if self._pool is None:
             import concurrent.futures
             import multiprocessing
             self._pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=1, mp_context=multiprocessing.get_context('spawn'))
-        return self._pool.submit(fn, *args).result()
+        return self._pool
+
+    def _in_process(self, fn, *args):
+        return self._get_pool().submit(fn, *args).result()
 
     def _publish(self, table):
         with self._lock:
