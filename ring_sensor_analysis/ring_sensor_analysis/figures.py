@@ -41,7 +41,7 @@ from . import analysis
 from .analysis import MissingData
 from .progress import Progress
 
-G = 9.81                      # thesis's g (model.params.G), re-read from the model below
+from ring_sensor_sim.model import G   # the thesis's g [m/s^2] (one home: the model)
 RPM = 60.0 / (2.0 * math.pi)
 
 #: Numbers the thesis reports (text, captions, tables), with where they are stated.
@@ -570,7 +570,7 @@ def fig_beam_accel(ctx, exp, fig_id):
                    label=f'accelerometer range {rec.accel.range / G:.1f} g')
     ax.set_xscale('log')
     ax.set_xlabel('beam stiffness K [N/m]')
-    ax.set_ylabel('vibration acceleration [g = 9.81 m/s^2]')
+    ax.set_ylabel(f'vibration acceleration [g = {G:g} m/s^2]')
     ax.set_title(f'Fig. {fig_id[3:5]}: experiment #{exp[4:]}, vibration acceleration vs stiffness')
     ax.legend(fontsize=7)
     ctx.save(fig, fig_id, f'Experiment #{exp[4:]}: acceleration vs stiffness')
@@ -988,9 +988,6 @@ def main(argv=None):
     ctx = Context(bags, args.out, progress=bar, namespace=args.namespace)
     ctx.load()
     bar.close()
-    import ring_sensor_sim.model as model
-    global G
-    G = model.G
     steps = plan(ctx)
     if args.only:
         pre = tuple(s.strip() for s in args.only.split(',') if s.strip())

@@ -36,13 +36,8 @@ import numpy as np
 from numba import njit
 from scipy import signal
 
-from .model import ModelParameterError
-
-try:  # one home for the constant if the model library exports it
-    from .model import STANDARD_GRAVITY  # type: ignore
-except ImportError:  # the model only exports the thesis's rounded G = 9.81
-    #: [m/s^2] standard gravity (CGPM 1901, exact): the "g" of the data sheet's mV/g.
-    STANDARD_GRAVITY = 9.80665
+# STANDARD_GRAVITY [m/s^2] (9.80665, the "g" of the data sheet's mV/g): one home, the model
+from .model import STANDARD_GRAVITY, ModelParameterError
 
 __all__ = [
     'STANDARD_GRAVITY', 'AXES', 'MMA7361L_SENSITIVITY', 'MMA7361L_ZERO_G',
