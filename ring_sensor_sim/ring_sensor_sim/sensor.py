@@ -215,6 +215,25 @@ def _sosfilt(sos, x, zi):
         x[k] = v
 
 
+def _snap_to_range(s32, sat, side, rng):
+    """Make ``abs(sample) >= range`` true exactly at the saturated samples (what a reader
+    of AccelChunk checks against ``range``): saturated samples read +-range (the smallest
+    float32 >= range, so the float32 sample compares >= the float64 range), while a
+    quantized in-range sample that rounded up to or past range (within half a DAQ code of
+    it) reads the largest float32 below range. Without this, a clipped sample quantized
+    to the code just under full scale read up to one code below range."""
+    hi = np.float32(rng)
+    if float(hi) < rng:
+        hi = np.nextafter(hi, np.float32(np.inf))
+    lo = np.nextafter(hi, np.float32(0.0))
+    over = np.abs(s32) >= hi
+    if over.any():
+        s32[over & ~sat] = np.copysign(lo, s32[over & ~sat])
+    if sat.any():
+        s32[sat] = hi * side[sat].astype(np.float32)
+    return s32
+
+
 class SensorModel:
     """Accelerometer + DAQ + stroboscope for one sample rate; keeps filter and strobe
     state across chunks (call with consecutive chunks)."""
@@ -330,10 +349,12 @@ class SensorModel:
         # sensor range: the output saturates
         sat = np.abs(s) >= rng
         np.clip(s, -rng, rng, out=s)
+        side = np.sign(s)                     # +1 / -1 at a clipped sample
         if c.daq_bits:
             s, rail = self._quantize(s)
-            sat |= rail
-        s32 = s.astype(np.float32)
+            side = np.where(sat, side, rail)
+            sat |= rail != 0
+        s32 = _snap_to_range(s.astype(np.float32), sat, side, rng)
         for i, axis in enumerate(axes):
             out[axis] = s32[i]
         return AccelReading(x=out['x'], y=out['y'], z=out['z'], range=rng,
@@ -349,7 +370,7 @@ class SensorModel:
         lsb = 2.0 * vr / levels
         v = c.zero_g_voltage + a * sens
         code = np.floor((v + vr) / lsb + 0.5)
-        rail = (code <= 0) | (code >= levels - 1)
+        rail = np.where(code >= levels - 1, 1.0, np.where(code <= 0, -1.0, 0.0))
         code = np.clip(code, 0, levels - 1)
         return ((code * lsb - vr) - c.zero_g_voltage) / sens, rail
 

@@ -94,6 +94,35 @@ def test_quantization_step_of_the_daq(range_g, sens):
     assert s.measure_accel(np.zeros(3)).saturated_count == 0
 
 
+@pytest.mark.parametrize('range_g', [1.5, 6.0])
+@pytest.mark.parametrize('noisy', [False, True])
+def test_clipped_samples_read_range_after_quantization(range_g, noisy):
+    """With the 13-bit DAQ, ``abs(sample) >= AccelChunk.range`` must single out exactly the
+    clipped samples (a reader's clip check): clipped ones read +-range, not the code just
+    under it; samples within range stay below it and within half a code of the input."""
+    cfg = SensorConfig(range_g=range_g, daq_bits=13, strobe_enabled=False, seed=5,
+                       noise_density=SensorConfig().noise_density if noisy else 0.0,
+                       bandwidth_z=SensorConfig().bandwidth_z if noisy else 0.0)
+    s = SensorModel(cfg, FS)
+    rng = range_g * G
+    t = np.arange(20_000) / FS
+    # 1.2 x range, plus samples just inside and just beyond the range
+    a = np.concatenate([1.2 * rng * np.sin(2 * math.pi * 7.0 * t),
+                        rng * np.array([1 - 1e-9, -(1 - 1e-9), 1.0, -1.0, 1 + 1e-9])])
+    r = s.measure_accel(a)
+    z = r.z.astype(float)
+    over = np.abs(z) >= r.range
+    assert r.range == pytest.approx(rng, rel=1e-12)
+    assert np.count_nonzero(over) == r.saturated_count
+    assert np.all(np.abs(z[over]) <= rng * (1 + 1e-6))
+    if not noisy:
+        lsb = 20.0 / 2 ** 13 / cfg.sensitivity * G
+        assert np.array_equal(over, np.abs(a) >= rng)
+        assert np.all(np.abs(z[~over] - a[~over]) <= 0.5 * lsb * (1 + 1e-4))
+        frac = 1 - 2 / math.pi * math.asin(1 / 1.2)
+        assert np.count_nonzero(over[:20_000]) / 20_000 == pytest.approx(frac, abs=0.005)
+
+
 def test_daq_rail_counts_as_saturated():
     """A +-1 V input range cannot read the 1.65 V zero-g output: every sample at the rail."""
     s = SensorModel(_quiet(daq_bits=14, daq_input_range=1.0), FS)
