@@ -198,6 +198,10 @@ PARAMETERS: List[ParamSpec] = [
     ParamSpec('normalized_force_level', 'float', 0.0, '1',
               '[1] grip normalized force level NFL 0..1; sets skin + muscle stiffness and skin '
               'damping (Figure 5)', 0.0, 1.0, rigs=('ring',)),
+    ParamSpec('full_scale_force', 'float', RingParams().full_scale_force, 'N',
+              '[N] grip force at normalized force level 1 (section 3.2.3; the load-cell '
+              'handgrip reads NFL x this): ground_truth.grip_force and handgrip/wrench',
+              1e-3, 1e4, rigs=('ring',)),
     ParamSpec('damping_mode', 'str', 'model', '',
               "where damping C comes from: 'model' (beam: Figure 19 damping ratio, Eq. 19; "
               "ring: skin damping of the NFL), 'damping' (the damping parameter) or "
@@ -904,7 +908,8 @@ class RingRig(Rig):
     def _experiment(self, v, motor):
         return RingExperiment(name='ring_node', number=None, voltage=v['voltage'], setting=None,
                               off_balance_mass=v['off_balance_mass'],
-                              eccentricity=v['eccentricity'], ring=RingParams(),
+                              eccentricity=v['eccentricity'],
+                              ring=RingParams(full_scale_force=v['full_scale_force']),
                               motor=motor or MotorParams(**{k[6:]: v[k] for k in v
                                                             if k.startswith('motor.')}))
 

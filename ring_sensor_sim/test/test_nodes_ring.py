@@ -6,12 +6,14 @@ import math
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.srv import DescribeParameters
 
 from ring_sensor_msgs.msg import AccelChunk, GroundTruth, MotorState
 from ring_sensor_msgs.srv import LoadSchedule
 from ring_sensor_sim.model import RingParams
 
-from nodes_helpers import BEST_EFFORT, RELIABLE, Recorder, call, spin_for, stamp_s, wait_for
+from nodes_helpers import (BEST_EFFORT, RELIABLE, Recorder, call, set_parameters, spin_for,
+                           stamp_s, wait_for)
 
 
 def _grip_nfl(t):
@@ -96,4 +98,19 @@ def test_ring_schedule_validation(ros_process, rclpy_node):
     assert g.normalized_force_level == pytest.approx(0.25)
     assert g.grip_force == pytest.approx(0.25 * ring.full_scale_force)
     assert not math.isnan(g.skin_stiffness)
+    # full_scale_force (shared with the estimator): declared with unit and range, live
+    d = call(rclpy_node, DescribeParameters, '/ring_node/describe_parameters',
+             DescribeParameters.Request(names=['full_scale_force'])).descriptors[0]
+    assert '[N]' in d.description and not d.read_only
+    assert d.floating_point_range[0].from_value > 0
+    res = set_parameters(rclpy_node, '/ring_node', {'full_scale_force': -1.0})
+    assert not res[0].successful and 'full_scale_force' in res[0].reason
+    wrench = Recorder(rclpy_node, WrenchStamped, '/handgrip/wrench', RELIABLE)
+    res = set_parameters(rclpy_node, '/ring_node', {'full_scale_force': 20.0})
+    assert res[0].successful, res[0].reason
+    wait_for(rclpy_node, lambda: truth.msgs[-1].grip_force == pytest.approx(0.25 * 20.0), 10.0,
+             'grip force at the new full scale')
+    wait_for(rclpy_node, lambda: len(wrench) and wrench.msgs[-1].wrench.force.z ==
+             pytest.approx(0.25 * 20.0), 10.0, 'handgrip/wrench at the new full scale')
+    assert truth.msgs[-1].stiffness == pytest.approx(k)
     assert proc.alive(), proc.output()

@@ -188,6 +188,29 @@ def test_ring_grip_preset_follows_the_figure5_mapping():
                        rtol=1e-9)
 
 
+def test_ring_full_scale_force_scales_grip_force_live():
+    """full_scale_force [N] (shared parameter name: grip force at NFL 1) sets the ground
+    truth's grip force (F = NFL x full scale, RingParams.grip_force), live from the next
+    chunk, without touching the mechanics; the beam has no such parameter."""
+    spec = {p.name: p for p in parameter_specs('ring')}['full_scale_force']
+    assert spec.unit == 'N' and spec.default == RingParams().full_scale_force
+    assert not spec.read_only and spec.lo > 0
+    rig = RingRig(IDEAL, sample_rate=1000.0, normalized_force_level=0.5, full_scale_force=20.0)
+    a = rig.step()
+    assert np.allclose(a.truth.grip_force, 0.5 * 20.0, rtol=1e-12)
+    rig.set_parameters(full_scale_force=12.0)
+    b = rig.step()
+    assert np.allclose(b.truth.grip_force, 0.5 * 12.0, rtol=1e-12)
+    assert np.array_equal(a.truth.stiffness, b.truth.stiffness)
+    assert np.array_equal(a.truth.damping, b.truth.damping)
+    for bad in (0.0, -1.0, math.nan, 'x'):
+        with pytest.raises(ModelParameterError, match='full_scale_force'):
+            rig.set_parameters(full_scale_force=bad)
+    assert rig.parameters['full_scale_force'] == 12.0
+    with pytest.raises(ModelParameterError, match='full_scale_force'):
+        BeamRig(full_scale_force=8.0)
+
+
 def test_schedule_stop_start_reset():
     rig = BeamRig(IDEAL, sample_rate=1000.0, chunk_size=50)
     assert not rig.start() and not rig.stop()
