@@ -174,3 +174,25 @@ def test_motor_state_speed_is_fused_by_inverse_variance():
     assert fused._speed[1] == pytest.approx(w_true + 1.0)
     plain.close()
     fused.close()
+
+
+def test_a_wrong_continuity_prior_is_dropped_when_the_amplitude_contradicts_it(ring2):
+    """One bad window must not trap the estimate on the wrong side of the dip: a prior on
+    the stiff branch at the soft branch's speed is dropped once the amplitude rules it out."""
+    from ring_sensor_estimator.core.inversion import Prior
+    ex, est = ring2
+    nfl = 0.05                                    # soft side: K = 276 N/m, A ~ 25 m/s^2
+    K = ex.configuration(nfl).stiffness
+    table = est.builder.table
+    c = table.curves[0]
+    w = np.interp(K, c.stiffness, c.speed)
+    # the stiff-side preimage of the same speed
+    ks = [kk for kk, _, _ in __import__('ring_sensor_estimator.core.inversion', fromlist=['invert'])
+          .invert(table, w, 0.01).candidates]
+    k_wrong = max(ks)
+    assert k_wrong > 1000.0
+    est._prior = Prior(k_wrong, 25.0, 0.0, 0, int(c.piece[np.searchsorted(c.stiffness, k_wrong)]), w)
+    resets = est.counts['prior_resets']
+    out, _ = run(ex, nfl, 0.4, est, t0=0.0)
+    assert est.counts['prior_resets'] > resets
+    assert abs(out[-1].stiffness - K) <= 3 * np.sqrt(out[-1].stiffness_variance)

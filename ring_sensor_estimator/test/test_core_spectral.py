@@ -150,3 +150,22 @@ def test_bad_input_is_rejected_with_field_name():
         estimate_tone(np.zeros(100), 0.0)
     with pytest.raises(ValueError, match='w_max'):
         estimate_tone(np.zeros(100), FS, SpectralConfig(w_min=10.0, w_max=5.0))
+
+
+def test_reported_variance_honest_in_low_pass_coloured_noise():
+    """The accelerometer's 400 Hz low-pass makes the noise density at the motor line ~7x
+    the broadband residual variance / (fs/2); the reported variance must follow the
+    density at the line (what the bound depends on), not the broadband variance."""
+    from scipy import signal
+    rng = np.random.default_rng(8)
+    sos = signal.butter(1, 400.0, fs=FS, output='sos')
+    n, errs, rep = 1500, [], []
+    for _ in range(200):
+        w = 2 * np.pi * rng.uniform(35, 60)
+        noise = signal.sosfilt(sos, rng.normal(0, 0.3, n + 2000))[2000:]
+        e = estimate_tone(tone(w, n, 1.0, rng.uniform(0, 6.3)) + noise, FS,
+                          SpectralConfig(w_min=2 * np.pi * 20, w_max=2 * np.pi * 100))
+        errs.append(e.frequency - w)
+        rep.append(e.frequency_variance)
+    mse = np.mean(np.square(errs))
+    assert np.mean(rep) == pytest.approx(mse, rel=0.35)

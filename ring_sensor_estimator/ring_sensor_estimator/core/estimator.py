@@ -141,7 +141,7 @@ class StiffnessEstimator:
         self._speed = None          # (stamp, speed, variance) of an external speed reading
         self._apply(self.settings, reset_window=True)
         self.counts = {'estimates': 0, 'valid': 0, 'saturated': 0, 'gap': 0, 'ambiguous': 0,
-                       'no_signal': 0, 'out_of_range': 0, 'stale': 0}
+                       'no_signal': 0, 'out_of_range': 0, 'stale': 0, 'prior_resets': 0}
 
     # -- configuration ------------------------------------------------------------------
     def _apply(self, s, reset_window):
@@ -254,6 +254,16 @@ class StiffnessEstimator:
             inv = invert(table, w_inv, var_inv, tone.amplitude,
                          tone.amplitude_variance, prior=prior, time_now=stamp, config=s.inversion,
                          speed_rate=rate_now)
+            if prior is not None and inv.flags & FLAG_OUT_OF_RANGE:
+                # continuity must not trap the estimate on a branch the measurement
+                # contradicts (e.g. after one bad window): without the prior, does a
+                # candidate fit? Then the prior was wrong: drop it.
+                alt = invert(table, w_inv, var_inv, tone.amplitude, tone.amplitude_variance,
+                             config=s.inversion, speed_rate=rate_now)
+                if not alt.flags & FLAG_OUT_OF_RANGE:
+                    inv = alt
+                    self._prior = None
+                    self.counts['prior_resets'] += 1
             e.quasi_static_frequency = w_inv
             self._var_inv = var_inv
             e.frequency_end, e.chirp_rate = tone.frequency_end, tone.chirp_rate

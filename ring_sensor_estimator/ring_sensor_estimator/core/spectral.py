@@ -72,6 +72,7 @@ class SpectralConfig:
     min_cycles: float = 2.0               # window must span this many periods of w_min
     auto_clip_run: int = 3                # flat-top detection when clip_level is None
     min_unclipped_fraction: float = 0.15  # below this the fit is flagged heavy clipping
+    clip_harmonics_fraction: float = 0.05  # more clipped samples: fit the fundamental only
     fit_chirp: bool = True                # also fit a frequency sweep (frequency_end)
     chirp_order: int = 2                  # 1: linear sweep, 2: quadratic sweep
 
@@ -352,7 +353,12 @@ def estimate_tone(samples, sample_rate, config=None, *, clip_level=None, valid=N
     # join the fit (a line near, but not at, a multiple is interference: left out)
     harmonics = [1]
     wn0 = w0 / fs                                     # rad/sample
-    for h in range(2, cfg.fit_harmonics + 1):
+    # with clipping, the spectrum's harmonics are mostly the clipping's, and over the few
+    # unclipped stretches (near the zero crossings) harmonics are nearly collinear with the
+    # fundamental: fit the fundamental alone (a small real harmonic biases A by a few %,
+    # a collinear fit by tens of %)
+    clipped_heavily = est.n_clipped > cfg.clip_harmonics_fraction * max(1, n_total - est.n_missing)
+    for h in range(2, 1 if clipped_heavily else cfg.fit_harmonics + 1):
         kc = h * (k_fund + delta)
         if h * w0 >= 0.95 * nyq or kc + 2 >= len(spec):
             break
@@ -376,11 +382,33 @@ def estimate_tone(samples, sample_rate, config=None, *, clip_level=None, valid=N
     n_par = 1 + 2 * len(harmonics) + 1
     dof = max(1, est.n_used - n_par)
     sigma2 = rss / dof
+    # coloured noise (the accelerometer's low-pass): the bound depends on the noise density
+    # AT the line, not on the broadband residual variance. Estimate the white-equivalent
+    # variance from the residual's periodogram around the fundamental and use it where it
+    # is larger (never smaller: white noise keeps exactly the CRB).
+    resid = np.zeros(n_total)
+    resid[use] = yu - _design(wn_hat, nu, harmonics) @ coef
+    wu = win * use
+    pr = np.abs(np.fft.rfft(resid * wu, nfft)) ** 2
+    k0 = (k_fund + delta)
+    kk = np.arange(len(pr))
+    # around the line, but not on it: a periodic misfit (clip edges, speed ripple) leaves
+    # residual power exactly at the fundamental that is not noise
+    sel = (kk >= max(1, 0.5 * k0)) & (kk <= 1.5 * k0) & (np.abs(kk - k0) > 2.5 * bin_pad)
+    denom = float(np.sum(wu * wu))
+    noise_scale = 1.0
+    if sel.sum() >= 3 and denom > 0:
+        sigma2_line = float(np.median(pr[sel]) / np.log(2.0)) / denom
+        ratio = sigma2_line / max(sigma2, np.finfo(float).tiny)
+        # the band holds only a few independent bins (~40 % scatter): correct only clearly
+        # coloured noise, so white noise is not inflated by the scatter
+        noise_scale = ratio if ratio > 2.0 else 1.0
+    est.extra['noise_scale'] = noise_scale
     a_mat = _design(wn_hat, nu, harmonics)
     dmodel_dw = _dphase(wn_hat, 0.0, nu, harmonics, coef) * nu
     jac = np.column_stack([dmodel_dw, a_mat])
     try:
-        cov = sigma2 * np.linalg.inv(jac.T @ jac)
+        cov = noise_scale * sigma2 * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
         cov = np.full((jac.shape[1], jac.shape[1]), np.inf)
     a1, b1 = coef[1], coef[2]
@@ -408,9 +436,11 @@ def estimate_tone(samples, sample_rate, config=None, *, clip_level=None, valid=N
         # every harmonic below Nyquist joins the chirp fit: a chirped harmonic is smeared
         # in the spectrum (h times the sweep), so the line test above can miss it, and an
         # unmodelled harmonic biases the sweep rate (2 extra parameters cost ~nothing)
-        hs = [h for h in range(1, cfg.fit_harmonics + 1) if h * wn_hat < 0.95 * np.pi]
+        hs = [h for h in range(1, (1 if clipped_heavily else cfg.fit_harmonics) + 1)
+              if h * wn_hat < 0.95 * np.pi]
         c0, r0 = _solve(wn_hat, nu, yu, hs)
-        _fit_chirp(est, wn_hat, nu, yu, hs, c0, r0, n_total, fs, order=cfg.chirp_order)
+        _fit_chirp(est, wn_hat, nu, yu, hs, c0, r0, n_total, fs, order=cfg.chirp_order,
+                   noise_scale=noise_scale)
     return est
 
 
@@ -436,7 +466,8 @@ def _design_phase(ph0, harmonics):
     return np.column_stack(cols)
 
 
-def _fit_chirp(est, w0, nu, yu, harmonics, coef0, rss0, n_total, fs, order=2, iterations=8):
+def _fit_chirp(est, w0, nu, yu, harmonics, coef0, rss0, n_total, fs, order=2, iterations=8,
+               noise_scale=1.0):
     """Refine to a polynomial phase ``sum_k q_k u^k`` (k = 1 .. order + 1, u = n / (N/2)
     in [-1, 1]): order 1 is a linear chirp, order 2 a quadratic frequency sweep. Gauss-
     Newton with variable projection (the linear amplitudes are re-solved every step).
@@ -485,7 +516,7 @@ def _fit_chirp(est, w0, nu, yu, harmonics, coef0, rss0, n_total, fs, order=2, it
     d = _dphase_poly(ph0, harmonics, coef)
     jac = np.column_stack([d * u ** p for p in powers] + [_design_phase(ph0, harmonics)])
     try:
-        cov = sigma2 * np.linalg.inv(jac.T @ jac)[:order + 1, :order + 1]
+        cov = noise_scale * sigma2 * np.linalg.inv(jac.T @ jac)[:order + 1, :order + 1]
     except np.linalg.LinAlgError:
         return
     u_end = (n_total - 1) / 2.0 / half
