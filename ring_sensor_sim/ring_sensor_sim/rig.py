@@ -243,6 +243,9 @@ class MotorSamples:
     voltage: np.ndarray                   # V
     current: np.ndarray                   # A
     torque: np.ndarray                    # N m
+    #: speed from the stroboscope (sensor model and strobe on): the rig has no encoder or
+    #: torque sensor, so a message leaves angle and torque unmeasured (NaN)
+    strobe: bool = False
 
     def __len__(self):
         return self.t.shape[0]
@@ -758,7 +761,8 @@ class Rig:
             sequence=seq, sample_index=idx, t=t, angular_velocity=w_meas[sel],
             angular_velocity_variance=w_var[sel], angular_velocity_truth=sim.angular_velocity[sel],
             angle=np.mod(sim.angle[sel], _TWO_PI), voltage=sim.voltage[sel],
-            current=sim.current[sel], torque=sim.torque[sel])
+            current=sim.current[sel], torque=sim.torque[sel],
+            strobe=bool(self._sensor.config.enabled and self._sensor.config.strobe_enabled))
         truth = self._truth(truth_rows, sim, sel, seq, idx, t)
         chunk = RigChunk(sequence=self._sequence, first_sample_index=i0, sample_rate=self._fs,
                          t0=i0 / self._fs, accel=accel, motor=motor, truth=truth,

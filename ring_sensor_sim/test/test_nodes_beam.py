@@ -6,6 +6,7 @@ in about 0.2 s, thesis Figure 11) or exact where the schedule defines the value.
 """
 
 import math
+import signal
 
 import numpy as np
 import pytest
@@ -16,8 +17,8 @@ from ring_sensor_msgs.msg import AccelChunk, GroundTruth, MotorState, SchedulePr
 from ring_sensor_msgs.srv import LoadPreset, LoadSchedule
 from ring_sensor_sim.model import STIFFNESS_LEVELS, presets, stationary_speeds
 
-from nodes_helpers import (BEST_EFFORT, RELIABLE, Recorder, call, get_parameters,
-                           set_parameters, spin_for, stamp_s, wait_for)
+from nodes_helpers import (BEST_EFFORT, RELIABLE, Recorder, call, check_clean_stop,
+                           get_parameters, set_parameters, spin_for, stamp_s, wait_for)
 
 NODE = '/beam_node'
 
@@ -271,3 +272,9 @@ def test_diagnostics_rate_rtf_and_saturation(ros_process, rclpy_node):
     assert np.median(lag[:20]) < 0.06 and np.median(lag[-20:]) < 0.06, (lag[:20], lag[-20:])
     _check_contiguous(accel.msgs, 10_000.0)
     assert proc.alive(), proc.output()
+
+
+@pytest.mark.parametrize('sig,clock_mode', [(signal.SIGINT, 'fast'),
+                                            (signal.SIGINT, 'real_time')])
+def test_beam_node_stops_cleanly_on_sigint(ros_process, rclpy_node, sig, clock_mode):
+    check_clean_stop(ros_process, rclpy_node, 'beam_node', sig, clock_mode)

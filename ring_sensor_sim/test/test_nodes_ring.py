@@ -2,6 +2,7 @@
 the handgrip wrench, duration mode. Expected values from the model (RingParams)."""
 
 import math
+import signal
 
 import numpy as np
 import pytest
@@ -12,8 +13,8 @@ from ring_sensor_msgs.msg import AccelChunk, GroundTruth, MotorState
 from ring_sensor_msgs.srv import LoadSchedule
 from ring_sensor_sim.model import RingParams
 
-from nodes_helpers import (BEST_EFFORT, RELIABLE, Recorder, call, set_parameters, spin_for,
-                           stamp_s, wait_for)
+from nodes_helpers import (BEST_EFFORT, RELIABLE, Recorder, call, check_clean_stop,
+                           set_parameters, spin_for, stamp_s, wait_for)
 
 
 def _grip_nfl(t):
@@ -114,3 +115,10 @@ def test_ring_schedule_validation(ros_process, rclpy_node):
              pytest.approx(0.25 * 20.0), 10.0, 'handgrip/wrench at the new full scale')
     assert truth.msgs[-1].stiffness == pytest.approx(k)
     assert proc.alive(), proc.output()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_ring_node_stops_cleanly_on_signal(ros_process, rclpy_node, sig):
+    """Fast mode publishes almost all the time: a signal lands inside a publishing timer
+    callback; the node must still exit 0 without a traceback."""
+    check_clean_stop(ros_process, rclpy_node, 'ring_node', sig, 'fast')

@@ -21,10 +21,10 @@ class BeamNode(SimNode):
     rig_class = BeamRig
     default_name = 'beam_node'
     frames = {
-        'accel_frame_id': ('beam_accel', 'frame of the accelerometer at the beam tip (z along '
-                           'the vibration, section 2.3.2)'),
-        'motor_frame_id': ('beam_motor', 'frame of the eccentric-mass motor'),
-        'body_frame_id': ('beam_tip', 'frame of the vibrating beam tip (ground_truth)'),
+        'accel_frame_id': 'frame of the accelerometer at the beam tip (z along the vibration, '
+                          'section 2.3.2)',
+        'motor_frame_id': 'frame of the eccentric-mass motor',
+        'body_frame_id': 'frame of the vibrating beam tip (ground_truth)',
     }
 
     def __init__(self, **kwargs):

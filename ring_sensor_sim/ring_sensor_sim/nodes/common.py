@@ -14,36 +14,43 @@ Timing
   x real time), stamped with the simulated time ``i / sample_rate`` from 0, which is
   also published on ``/clock`` (before the data it covers).
 * ``duration`` > 0: the node publishes exactly ``duration`` seconds of samples and exits.
+
+Messages are built by :mod:`.messages` (shared with the offline experiment runners, so a
+bag holds what the node publishes). Shutdown: SIGINT (Ctrl-C, ``ros2 launch``) and SIGTERM
+stop the stream between chunks, give reliable readers up to a second to take the last
+messages, then destroy the node and shut rclpy down: exit code 0, no traceback. rclpy's
+own signal handler is not installed, because it shuts the context down asynchronously
+while a timer callback may be publishing ("publisher's context is invalid").
 """
 
 from __future__ import annotations
 
-import array
 import math
+import signal
 import time
-from fractions import Fraction
 from typing import Dict, List
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy,
                        qos_profile_sensor_data)
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
+from geometry_msgs.msg import WrenchStamped
 
 from ring_sensor_msgs.msg import AccelChunk, GroundTruth, MotorState, ScheduleProgress
 from ring_sensor_msgs.srv import LoadPreset, LoadSchedule
 
 from ..rig import PRESETS, ModelParameterError, Rig, RigChunk, parameter_specs
+from .messages import FRAMES, MessageBuilder
 
 #: QoS of ``accel`` (architecture.md): reliable keep-last 50, so a reliable recorder gets
 #: every chunk and best-effort readers still match.
@@ -81,24 +88,15 @@ _NODE_PARAMS = {
 _MAX_BATCH_WALL = 0.02    # s of work per timer callback before services get a turn
 
 
-def _ns_to_time(ns: int) -> Time:
-    sec, nsec = divmod(int(ns), 1_000_000_000)
-    return Time(sec=sec, nanosec=nsec)
-
-
-def _f32(a) -> array.array:
-    out = array.array('f')
-    out.frombytes(np.ascontiguousarray(a, dtype=np.float32).tobytes())
-    return out
-
-
 class SimNode(Node):
     """Base of BeamNode and RingNode (``kind`` 'beam' or 'ring', ``rig_class``)."""
 
     kind = ''
     rig_class = Rig
-    #: frame-id parameters of this node: name -> (default, description)
-    frames: Dict[str, tuple] = {}
+    #: frame-id parameters of this node: name -> description (defaults: messages.FRAMES)
+    frames: Dict[str, str] = {}
+    #: publishes handgrip/wrench (the ring's load-cell handgrip)
+    has_wrench = False
 
     def __init__(self, node_name: str, **kwargs):
         super().__init__(node_name, **kwargs)
@@ -124,7 +122,12 @@ class SimNode(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_10)
         self._pub_clock = (self.create_publisher(Clock, '/clock', self.data_qos(RELIABLE_10))
                            if self._mode == 'fast' else None)
-        self._extra_publishers()
+        self._pub_wrench = (self.create_publisher(WrenchStamped, 'handgrip/wrench',
+                                                  self.data_qos(RELIABLE_50))
+                            if self.has_wrench else None)
+        self._builder = MessageBuilder(self._frames, self._rig.sample_rate,
+                                       wrench=self.has_wrench)
+        self._stopping = False
 
         self.create_service(LoadSchedule, '~/load_schedule', self._srv_load_schedule)
         self.create_service(LoadPreset, '~/load_preset', self._srv_load_preset)
@@ -142,11 +145,9 @@ class SimNode(Node):
         self.done = Future()
         self._total_samples = (int(round(self._duration * self._rig.sample_rate))
                                if self._duration > 0 else None)
-        self._fs_frac = Fraction(self._rig.sample_rate)   # exact: stamps in integer ns
         self._wait_subs = int(self.get_parameter('wait_for_subscribers').value)
         self._streaming = self._wait_subs == 0
         self._start_clocks()
-        self._last_progress_t = -math.inf
         self._sat_total = 0
         self._chunks_total = 0
         self._lag_max = 0
@@ -178,7 +179,8 @@ class SimNode(Node):
                 else None, spec.read_only))
         for name, (kind, default, desc, rng, ro) in _NODE_PARAMS.items():
             self.declare_parameter(name, default, self._descriptor(name, kind, desc, rng, ro))
-        for name, (default, desc) in self.frames.items():
+        for name, desc in self.frames.items():
+            default = FRAMES[self.kind][name]
             self.declare_parameter(name, prefix + default, self._descriptor(
                 name, 'str', desc + ' (default prefixed with the namespace)', None, True))
 
@@ -250,7 +252,7 @@ class SimNode(Node):
         resp.message = (f'loaded {len(req.times)} breakpoints ({interp}, '
                         f'{"repeat, " if req.repeat else ""}{resp.duration:g} s per cycle), '
                         f'{"started" if req.start else "call start to play"}')
-        self._last_progress_t = -math.inf
+        self._builder.progress_now()
         return resp
 
     def _srv_load_preset(self, req, resp):
@@ -266,26 +268,26 @@ class SimNode(Node):
             return resp
         resp.success = True
         resp.message = f'loaded {req.name} ({resp.duration:g} s){", started" if req.start else ""}'
-        self._last_progress_t = -math.inf
+        self._builder.progress_now()
         return resp
 
     def _srv_start(self, req, resp):
         resp.success = self._rig.start()
         resp.message = 'schedule playing' if resp.success else 'no schedule loaded'
-        self._last_progress_t = -math.inf
+        self._builder.progress_now()
         return resp
 
     def _srv_stop(self, req, resp):
         resp.success = self._rig.stop()
         resp.message = 'schedule paused' if resp.success else 'no schedule loaded'
-        self._last_progress_t = -math.inf
+        self._builder.progress_now()
         return resp
 
     def _srv_reset(self, req, resp):
         self._rig.reset()
         resp.success = True
         resp.message = f'at rest from sample {self._rig.sample_index}; schedule rewound'
-        self._last_progress_t = -math.inf
+        self._builder.progress_now()
         return resp
 
     # ------------------------------------------------------------- streaming
@@ -294,6 +296,7 @@ class SimNode(Node):
         self._mono0 = time.monotonic()
         self._pace_index0 = self._rig.sample_index
         self._ros0_ns = self.get_clock().now().nanoseconds
+        self._builder.stamp_base_ns = 0 if self._mode == 'fast' else self._ros0_ns
         self._diag = {'mono': self._mono0, 'samples': self._rig.sample_index,
                       'chunks': 0, 'sat': 0}
 
@@ -331,7 +334,7 @@ class SimNode(Node):
         return self._rig.sample_index + self._rig.chunk_size
 
     def _tick(self):
-        if self.done.done():
+        if self.done.done() or self._stopping:
             return
         if not self._streaming:
             if self._pub_accel.get_subscription_count() < self._wait_subs:
@@ -354,106 +357,66 @@ class SimNode(Node):
             self._lag_max = max(self._lag_max, due - rig.sample_index - n)
             chunk = rig.step(n)
             self._publish(chunk)
+            if self._stopping:
+                break    # a stop signal arrived while publishing
             if now - t_start > _MAX_BATCH_WALL:
                 break    # let services and parameter changes in; the rest is still due
 
-    def _finish(self):
+    def _wait_acked(self, timeout: float):
         for pub in self._reliable_publishers():
             try:
-                pub.wait_for_all_acked(Duration(seconds=2.0))
+                pub.wait_for_all_acked(Duration(seconds=timeout))
             except Exception:  # noqa: BLE001 - best effort at shutdown
                 pass
+
+    def _finish(self):
+        self._wait_acked(2.0)
         self._publish_diagnostics()
         self.get_logger().info(f'duration {self._duration:g} s done: {self._chunks_total} chunks, '
                                f'{self._rig.sample_index} samples')
         self.done.set_result(True)
 
+    def request_stop(self):
+        """Stop producing chunks (safe from a signal handler: only sets a flag)."""
+        self._stopping = True
+
+    def stop_streaming(self, reason: str):
+        """After :meth:`request_stop`, outside any callback: let reliable readers take the
+        last messages (up to 1 s), then log. The context is still valid here."""
+        self._stopping = True
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        self._wait_acked(1.0)
+        self.get_logger().info(f'{reason}: stopped after {self._chunks_total} chunks, '
+                               f'{self._rig.sample_index} samples')
+
     def _reliable_publishers(self):
-        return [self._pub_accel, self._pub_truth, self._pub_progress] + self._extra_reliable()
+        pubs = [self._pub_accel, self._pub_truth, self._pub_progress]
+        return pubs + ([self._pub_wrench] if self._pub_wrench is not None else [])
 
-    def _sim_ns(self, sample_index: int) -> int:
-        """Simulated time of a sample in integer nanoseconds (exact, no float drift)."""
-        f = self._fs_frac
-        return (int(sample_index) * 1_000_000_000 * f.denominator) // f.numerator
-
-    def _stamp(self, sample_index: int) -> Time:
-        ns = self._sim_ns(sample_index)
-        return _ns_to_time(ns if self._mode == 'fast' else self._ros0_ns + ns)
+    def _stamp(self, sample_index: int):
+        return self._builder.stamp(sample_index)
 
     def _publish(self, c: RigChunk):
-        rig = self._rig
+        b = self._builder.build(c, configuration=self._rig.configuration)
         if self._pub_clock is not None:
-            self._pub_clock.publish(Clock(clock=_ns_to_time(
-                self._sim_ns(c.first_sample_index + len(c)))))
-        m = AccelChunk()
-        m.header = Header(stamp=self._stamp(c.first_sample_index), frame_id=self._frames['accel_frame_id'])
-        m.sequence = c.sequence
-        m.first_sample_index = c.first_sample_index
-        m.sample_rate = c.sample_rate
-        m.x, m.y, m.z = _f32(c.accel.x), _f32(c.accel.y), _f32(c.accel.z)
-        m.vibration_axis = c.accel.vibration_axis
-        m.range = float(c.accel.range)
-        m.saturated_count = c.accel.saturated_count
-        self._pub_accel.publish(m)
-        self._sat_total += c.accel.saturated_count
+            self._pub_clock.publish(b.clock)      # before the data it covers
+        self._pub_accel.publish(b.accel)
+        self._sat_total += b.saturated_count
         self._chunks_total += 1
-
-        mo, tr = c.motor, c.truth
-        strobe = rig.sensor.config.enabled and rig.sensor.config.strobe_enabled
-        mframe = self._frames['motor_frame_id']
-        bframe = self._frames['body_frame_id']
-        for k in range(len(mo)):
-            stamp = self._stamp(int(mo.sample_index[k]))
-            ms = MotorState()
-            ms.header = Header(stamp=stamp, frame_id=mframe)
-            ms.sequence = int(mo.sequence[k])
-            ms.angular_velocity = float(mo.angular_velocity[k])
-            ms.angular_velocity_variance = float(mo.angular_velocity_variance[k])
-            ms.angle = math.nan if strobe else float(mo.angle[k])
-            ms.voltage = float(mo.voltage[k])
-            ms.current = float(mo.current[k])
-            ms.torque = math.nan if strobe else float(mo.torque[k])
-            self._pub_motor.publish(ms)
-            g = GroundTruth()
-            g.header = Header(stamp=stamp, frame_id=bframe)
-            g.sequence = int(tr.sequence[k])
-            g.stiffness = float(tr.stiffness[k])
-            g.skin_stiffness = float(tr.skin_stiffness[k])
-            g.muscle_stiffness = float(tr.muscle_stiffness[k])
-            g.damping = float(tr.damping[k])
-            g.damping_ratio = float(tr.damping_ratio[k])
-            g.system_mass = float(tr.system_mass[k])
-            g.normalized_force_level = float(tr.normalized_force_level[k])
-            g.grip_force = float(tr.grip_force[k])
-            self._pub_truth.publish(g)
-            self._publish_extra(stamp, c, k)
-
-        p = c.progress
-        t_end = c.t0 + c.duration
-        if t_end - self._last_progress_t >= 0.1 - 1e-9:
-            self._last_progress_t = t_end
-            sp = ScheduleProgress()
-            sp.header = Header(stamp=self._stamp(c.first_sample_index + len(c)), frame_id='')
-            sp.name = p.name
-            sp.running = p.running
-            sp.repeat = p.repeat
-            sp.elapsed = float(p.elapsed)
-            sp.duration = float(p.duration)
-            sp.segment_index = int(p.segment_index)
-            sp.segment_count = int(p.segment_count)
-            sp.cycle = int(p.cycle)
-            sp.stiffness = float(p.stiffness) if p.loaded else float(rig.configuration.stiffness)
-            sp.damping = float(p.damping) if p.loaded else float(rig.configuration.damping)
-            self._pub_progress.publish(sp)
-
-    def _extra_publishers(self):
-        pass
-
-    def _extra_reliable(self) -> List:
-        return []
-
-    def _publish_extra(self, stamp, chunk: RigChunk, k: int):
-        pass
+        pub = self._pub_motor.publish
+        for m in b.motor:
+            pub(m)
+        pub = self._pub_truth.publish
+        for m in b.truth:
+            pub(m)
+        if self._pub_wrench is not None:
+            pub = self._pub_wrench.publish
+            for m in b.wrench:
+                pub(m)
+        if b.progress is not None:
+            self._pub_progress.publish(b.progress)
 
     # ----------------------------------------------------------- diagnostics
     def _publish_diagnostics(self):
@@ -511,23 +474,59 @@ class SimNode(Node):
         return self._diag_periods > 1
 
 
+class _StopSignals:
+    """SIGINT / SIGTERM -> a flag (and the node's request_stop) instead of rclpy's handler,
+    which shuts the context down under a publishing timer callback. A second signal
+    raises KeyboardInterrupt (leaves a stuck shutdown at once)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.received = None
+        self.node = None
+        self._old = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+
+    def _handle(self, signum, frame):
+        if self.received is not None:
+            raise KeyboardInterrupt
+        self.received = signal.Signals(signum).name
+        if self.node is not None:
+            self.node.request_stop()
+
+    def restore(self):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
 def run_node(node_class, args=None):
-    """Entry point body: spin until duration done / Ctrl-C; exit code 0, or 2 on bad
-    parameters (the error names the field and the allowed range)."""
-    rclpy.init(args=args)
+    """Entry point body: spin until duration done / SIGINT / SIGTERM; exit code 0, or 2 on
+    bad parameters (the error names the field and the allowed range)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = _StopSignals()
     node = None
-    code = 0
+    executor = None
     try:
         try:
             node = node_class()
         except ModelParameterError as e:
             rclpy.logging.get_logger(node_class.default_name).fatal(f'bad parameter: {e}')
             return 2
-        rclpy.spin_until_future_complete(node, node.done)
+        stop.node = node
+        if stop.received:
+            node.request_stop()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while stop.received is None and not node.done.done():
+            executor.spin_once(timeout_sec=0.1)
+        if stop.received is not None and not node.done.done():
+            node.stop_streaming(stop.received)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=0.5)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+        stop.restore()
+    return 0
