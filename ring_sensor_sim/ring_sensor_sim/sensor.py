@@ -183,7 +183,8 @@ class SensorConfig:
 @dataclass
 class AccelReading:
     """One chunk of accelerometer output: float32 arrays [m/s^2] per axis (empty when
-    the axis is not measured), the range [m/s^2] (0 = unlimited) and the number of
+    the axis is not measured), the range [m/s^2] (0 = unlimited; rounded to float32 like
+    AccelChunk.range, so ``abs(sample) >= range`` is exactly the clip test) and the number of
     sample instants at which any measured axis was at or beyond the range or the DAQ
     rail."""
 
@@ -217,14 +218,12 @@ def _sosfilt(sos, x, zi):
 
 def _snap_to_range(s32, sat, side, rng):
     """Make ``abs(sample) >= range`` true exactly at the saturated samples (what a reader
-    of AccelChunk checks against ``range``): saturated samples read +-range (the smallest
-    float32 >= range, so the float32 sample compares >= the float64 range), while a
+    of AccelChunk checks against ``range``; ``rng`` is float32-representable, as the
+    message's float32 ``range``): saturated samples read exactly +-range, while a
     quantized in-range sample that rounded up to or past range (within half a DAQ code of
     it) reads the largest float32 below range. Without this, a clipped sample quantized
     to the code just under full scale read up to one code below range."""
     hi = np.float32(rng)
-    if float(hi) < rng:
-        hi = np.nextafter(hi, np.float32(np.inf))
     lo = np.nextafter(hi, np.float32(0.0))
     over = np.abs(s32) >= hi
     if over.any():
@@ -328,7 +327,8 @@ class SensorModel:
         n = a.shape[0]
         axes = [ax for ax in AXES if ax in c.axes]
         out = dict.fromkeys(AXES, _EMPTY)
-        rng = c.range
+        # float32, as AccelChunk.range carries it: samples and range compare exactly
+        rng = float(np.float32(c.range))
         # rows: the measured axes; the vibration drives one of them, the others see no motion
         s = np.zeros((len(axes), n))
         s[axes.index(c.vibration_axis)] = a

@@ -104,15 +104,15 @@ def test_clipped_samples_read_range_after_quantization(range_g, noisy):
                        noise_density=SensorConfig().noise_density if noisy else 0.0,
                        bandwidth_z=SensorConfig().bandwidth_z if noisy else 0.0)
     s = SensorModel(cfg, FS)
-    rng = range_g * G
+    rng = float(np.float32(range_g * G))       # the range as AccelChunk carries it (float32)
     t = np.arange(20_000) / FS
     # 1.2 x range, plus samples just inside and just beyond the range
     a = np.concatenate([1.2 * rng * np.sin(2 * math.pi * 7.0 * t),
                         rng * np.array([1 - 1e-9, -(1 - 1e-9), 1.0, -1.0, 1 + 1e-9])])
     r = s.measure_accel(a)
     z = r.z.astype(float)
-    over = np.abs(z) >= r.range
-    assert r.range == pytest.approx(rng, rel=1e-12)
+    over = np.abs(z) >= np.float32(r.range)      # what a reader of the float32 fields sees
+    assert r.range == rng
     assert np.count_nonzero(over) == r.saturated_count
     assert np.all(np.abs(z[over]) <= rng * (1 + 1e-6))
     if not noisy:
