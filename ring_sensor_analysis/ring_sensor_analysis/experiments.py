@@ -20,9 +20,10 @@ One command per experiment of the thesis (section 2.3):
   force transducer (``handgrip/wrench``) recorded.
 
 The rig is :mod:`ring_sensor_sim.rig` (ROS-free, the same object the simulator nodes
-stream), run faster than real time; its chunks are written as the messages of the
-architecture contract (``accel``, ``motor_state``, ``ground_truth``, ``handgrip/wrench``,
-``schedule_progress``, ``/clock``) with :mod:`.bagio`. Log time = simulated time (what a
+stream), run faster than real time; its chunks become the very messages a node publishes
+(:mod:`ring_sensor_sim.nodes.messages`: ``accel``, ``motor_state``, ``ground_truth``,
+``handgrip/wrench``, ``schedule_progress``, ``/clock``; the nodes' default frame ids),
+serialized with rclpy and written as raw CDR with :mod:`.bagio`. Log time = simulated time (what a
 recorder with ``use_sim_time`` logs). Each bag carries in its metadata ``custom_data``
 that it is simulated, the experiment and its configuration (JSON).
 """
@@ -39,13 +40,6 @@ import numpy as np
 
 from . import bagio
 from .progress import Progress
-
-#: frame ids of the simulated rig (REP 103 names: the sensor's and the bodies' frames)
-FRAME_ACCEL = 'accel_link'
-FRAME_MOTOR = 'motor_link'
-FRAME_BEAM = 'beam_tip'
-FRAME_FINGER = 'finger'
-FRAME_HANDGRIP = 'handgrip'
 
 EXPERIMENTS = {
     'beam1': 'beam experiment #1: 0.75 V, setting #2, 13 levels x 10 s from rest',
@@ -68,84 +62,38 @@ def _git_commit():
 
 
 class MessageWriter:
-    """RigChunk -> the contract's messages (rosbags objects) -> bag."""
+    """RigChunk -> exactly the messages a simulator node publishes -> bag.
 
-    def __init__(self, writer, store, body_frame, wrench=False):
+    The messages come from :class:`ring_sensor_sim.nodes.messages.MessageBuilder`, the one
+    implementation the nodes publish with (same topics, fields, frame ids, stamps,
+    schedule_progress rate); they are serialized with rclpy's
+    ``serialize_message`` and written as raw CDR. Topics are those of a node in the root
+    namespace (``/accel``, ``/motor_state``, ...); log time = stamp = simulated time."""
+
+    def __init__(self, writer, kind, sample_rate, wrench=False):
+        from rclpy.serialization import serialize_message
+        from ring_sensor_sim.nodes.messages import FRAMES, TOPICS, MessageBuilder
         self.w = writer
-        self.ts = store
-        self.body_frame = body_frame
-        T = store.types
-        self.Time = T['builtin_interfaces/msg/Time']
-        self.Header = T['std_msgs/msg/Header']
-        self.Accel = T['ring_sensor_msgs/msg/AccelChunk']
-        self.Motor = T['ring_sensor_msgs/msg/MotorState']
-        self.Truth = T['ring_sensor_msgs/msg/GroundTruth']
-        self.Progress = T['ring_sensor_msgs/msg/ScheduleProgress']
-        self.Clock = T['rosgraph_msgs/msg/Clock']
-        self.Wrench = T['geometry_msgs/msg/WrenchStamped']
-        self.WrenchBody = T['geometry_msgs/msg/Wrench']
-        self.Vec = T['geometry_msgs/msg/Vector3']
+        self.builder = MessageBuilder(FRAMES[kind], float(sample_rate), wrench=wrench)
+        self._serialize = serialize_message
         rel = bagio.qos_profile(reliable=True, depth=10)
-        self.topics = {'/accel': ('ring_sensor_msgs/msg/AccelChunk', bagio.qos_profile(True, 50)),
-                       '/motor_state': ('ring_sensor_msgs/msg/MotorState',
-                                        bagio.qos_profile(False, 5)),
-                       '/ground_truth': ('ring_sensor_msgs/msg/GroundTruth', rel),
-                       '/schedule_progress': ('ring_sensor_msgs/msg/ScheduleProgress', rel),
-                       '/clock': ('rosgraph_msgs/msg/Clock', rel)}
-        if wrench:
-            self.topics['/handgrip/wrench'] = ('geometry_msgs/msg/WrenchStamped', rel)
-        for topic, (msgtype, qos) in self.topics.items():
-            writer.add_topic(topic, msgtype, qos)
-        self.wrench = wrench
-        self._conn = {t: writer._topics[t].connection for t in self.topics}
+        qos = {'accel': bagio.qos_profile(True, 50), 'motor_state': bagio.qos_profile(False, 5)}
+        self.topics = {}
+        for rel_name, msgtype in TOPICS.items():
+            if rel_name == 'handgrip/wrench' and not wrench:
+                continue
+            self.topics[rel_name] = '/' + rel_name.lstrip('/')
+            writer.add_topic(self.topics[rel_name], msgtype, qos.get(rel_name, rel))
 
-    def _stamp(self, t):
-        ns = int(round(t * 1e9))
-        return ns, self.Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-    def _put(self, topic, ns, msg, msgtype):
-        self.w.write_raw(topic, ns, self.ts.serialize_cdr(msg, msgtype))
-
-    def write_chunk(self, ch, progress_override=None):
-        ns, stamp = self._stamp(ch.t0)
-        a = ch.accel
-        msg = self.Accel(header=self.Header(stamp=stamp, frame_id=FRAME_ACCEL),
-                         sequence=int(ch.sequence), first_sample_index=int(ch.first_sample_index),
-                         sample_rate=float(ch.sample_rate), x=a.x, y=a.y, z=a.z,
-                         vibration_axis=int(a.vibration_axis), range=float(a.range),
-                         saturated_count=int(a.saturated_count))
-        self._put('/accel', ns, msg, 'ring_sensor_msgs/msg/AccelChunk')
-        m, g = ch.motor, ch.truth
-        for i in range(len(m)):
-            ns_i, st = self._stamp(m.t[i])
-            self._put('/motor_state', ns_i, self.Motor(
-                header=self.Header(stamp=st, frame_id=FRAME_MOTOR), sequence=int(m.sequence[i]),
-                angular_velocity=float(m.angular_velocity[i]),
-                angular_velocity_variance=float(m.angular_velocity_variance[i]),
-                angle=float(m.angle[i]), voltage=float(m.voltage[i]), current=float(m.current[i]),
-                torque=float(m.torque[i])), 'ring_sensor_msgs/msg/MotorState')
-            self._put('/ground_truth', ns_i, self.Truth(
-                header=self.Header(stamp=st, frame_id=self.body_frame), sequence=int(g.sequence[i]),
-                stiffness=float(g.stiffness[i]), skin_stiffness=float(g.skin_stiffness[i]),
-                muscle_stiffness=float(g.muscle_stiffness[i]), damping=float(g.damping[i]),
-                damping_ratio=float(g.damping_ratio[i]), system_mass=float(g.system_mass[i]),
-                normalized_force_level=float(g.normalized_force_level[i]),
-                grip_force=float(g.grip_force[i])), 'ring_sensor_msgs/msg/GroundTruth')
-            if self.wrench:
-                zero = self.Vec(x=0.0, y=0.0, z=0.0)
-                self._put('/handgrip/wrench', ns_i, self.Wrench(
-                    header=self.Header(stamp=st, frame_id=FRAME_HANDGRIP),
-                    wrench=self.WrenchBody(force=self.Vec(x=0.0, y=0.0, z=float(g.grip_force[i])),
-                                           torque=zero)), 'geometry_msgs/msg/WrenchStamped')
-        p = progress_override or ch.progress
-        ns_end, st_end = self._stamp(ch.t0 + ch.duration)
-        self._put('/schedule_progress', ns_end, self.Progress(
-            header=self.Header(stamp=st_end, frame_id=''), name=p.name, running=bool(p.running),
-            repeat=bool(p.repeat), elapsed=float(p.elapsed), duration=float(p.duration),
-            segment_index=int(p.segment_index), segment_count=int(p.segment_count),
-            cycle=int(p.cycle), stiffness=float(p.stiffness), damping=float(p.damping)),
-            'ring_sensor_msgs/msg/ScheduleProgress')
-        self._put('/clock', ns_end, self.Clock(clock=st_end), 'rosgraph_msgs/msg/Clock')
+    def write_chunk(self, ch, progress_override=None, configuration=None):
+        """Write chunk ``ch``; ``progress_override``: the runner's procedure state (a
+        ScheduleState) instead of the rig's schedule; ``configuration``: the rig's, for
+        schedule_progress while no schedule is loaded (as the node reports it)."""
+        built = self.builder.build(ch, progress=progress_override, configuration=configuration)
+        ser, write, names = self._serialize, self.w.write_raw, self.topics
+        for topic, ns, msg in built.items():
+            write(names[topic], ns, ser(msg))
+        return built
 
 
 def _open_bag(out_dir, name, overwrite, compression, custom):
@@ -187,7 +135,7 @@ def run_beam(number, out_dir, overwrite=False, compression='zstd', levels=None,
     writer, store = _open_bag(out_dir, name, overwrite, compression, {
         'experiment': f'beam{number}', 'sensor_model': 'on' if sensor else 'off',
         'configuration': json.dumps(config), 'procedure': EXPERIMENTS[f'beam{number}']})
-    mw = MessageWriter(writer, store, FRAME_BEAM)
+    mw = MessageWriter(writer, 'beam', rig.sample_rate)
     total = len(levels) * level_duration
     bar = Progress(f'{name}', total=len(levels) * int(round(level_duration * rig.sample_rate)
                                                       / rig.chunk_size + 0.999), quiet=quiet)
@@ -228,7 +176,7 @@ def run_motor(out_dir, overwrite=False, compression='zstd', voltages=MOTOR_VOLTA
     writer, store = _open_bag(out_dir, name, overwrite, compression, {
         'experiment': 'motor', 'sensor_model': 'accelerometer on, strobe off (exact speed)',
         'configuration': json.dumps(config), 'procedure': EXPERIMENTS['motor']})
-    mw = MessageWriter(writer, store, FRAME_MOTOR)
+    mw = MessageWriter(writer, 'beam', rig.sample_rate)
     bar = Progress(name, total=len(voltages) * int(math.ceil(duration * rig.sample_rate
                                                             / rig.chunk_size)), quiet=quiet)
     try:
@@ -273,18 +221,19 @@ def run_ring(number, out_dir, overwrite=False, compression='zstd', preroll=2.0, 
     writer, store = _open_bag(out_dir, name, overwrite, compression, {
         'experiment': f'ring{number}', 'sensor_model': 'on' if sensor else 'off',
         'configuration': json.dumps(config), 'procedure': EXPERIMENTS[f'ring{number}']})
-    mw = MessageWriter(writer, store, FRAME_FINGER, wrench=True)
+    mw = MessageWriter(writer, 'ring', rig.sample_rate, wrench=True)
     n_pre = int(math.ceil(preroll * rig.sample_rate / rig.chunk_size))
     bar = Progress(name, total=n_pre + int(math.ceil(10.0 * rig.sample_rate / rig.chunk_size)),
                    quiet=quiet)
     try:
         rig.set_parameters(normalized_force_level=0.0)
         for ch in rig.run(preroll):
-            mw.write_chunk(ch)
+            mw.write_chunk(ch, configuration=rig.configuration)
             bar.update()
         duration = rig.load_preset('ring_grip')
+        mw.builder.progress_now()          # as the node does after load_preset
         for ch in rig.run(duration):
-            mw.write_chunk(ch)
+            mw.write_chunk(ch, configuration=rig.configuration)
             bar.update()
     except BaseException:
         writer.close()
