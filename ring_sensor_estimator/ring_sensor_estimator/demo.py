@@ -68,7 +68,13 @@ def main(argv=None):
         rclpy.init()
         node = rclpy.create_node('estimator_demo')
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        node.create_subscription(StiffnessEstimate, 'estimate', est_msgs.append, qos)
+        rx_lat = []
+
+        def on_est(msg):
+            est_msgs.append(msg)
+            rx_lat.append(node.get_clock().now().nanoseconds * 1e-9
+                          - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
+        node.create_subscription(StiffnessEstimate, 'estimate', on_est, qos)
         node.create_subscription(GroundTruth, 'ground_truth', truth.append, qos)
         procs.append(subprocess.Popen(
             [_exe('ring_sensor_estimator', 'estimator_node'), '--ros-args', '-p', 'source_node:=/ring_node'],
@@ -96,7 +102,7 @@ def main(argv=None):
         while not fut.done():
             rclpy.spin_once(node, timeout_sec=0.05)
         print(f'demo: {fut.result().message}')
-        del est_msgs[:], truth[:]
+        del est_msgs[:], truth[:], rx_lat[:]
         end = time.monotonic() + args.seconds
         while time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
@@ -129,7 +135,9 @@ def main(argv=None):
     def rms(x):
         return math.sqrt(np.mean(np.square(x))) if x.size else float('nan')
     sel = inside & np.isfinite(ke)
-    print(f'demo: {len(est_msgs)} estimates ({valid.mean():.0%} valid), {len(truth)} truth samples')
+    print(f'demo: {len(est_msgs)} estimates ({valid.mean():.0%} valid), {len(truth)} truth samples, '
+          f'latency last sample -> received: median {1e3 * np.median(rx_lat):.0f} ms, '
+          f'max {1e3 * np.max(rx_lat):.0f} ms')
     print(f'  stiffness RMS error: all {rms((ke - k_true)[sel]):.1f} N/m, '
           f'valid {rms((ke - k_true)[sel & valid]):.1f} N/m (range 26..5016 N/m)')
     print(f'  grip force RMS error: all {rms((fe - f_true)[sel]):.3f} N, '

@@ -541,12 +541,17 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
                         tol_c = float(np.max(c.speed_tolerance)) if c.speed_tolerance is not None else 0.0
                         sd_c = np.sqrt(var_w + ((cfg.speed_tolerance + tol_c) * w) ** 2)
                         tol = cfg.dip_tolerance * wext + 3.0 * sd_c
-                        # the speed may have passed the extremum between the estimates
-                        # if it was heading there fast enough (|rate| dt) or is there now
-                        reach = abs(prior.speed_rate) * dt + abs(speed_rate) * dt
-                        if abs(w - wext) <= tol + abs(speed_rate) * dt or (
-                                np.isfinite(prior.speed) and abs(prior.speed - wext) <= tol + reach):
+                        # at the extremum now or at the previous estimate, or passed it in
+                        # between: heading towards it (the sign of the previous speed rate)
+                        # and down-and-back-up within what the measured rates allow
+                        if abs(w - wext) <= tol:
                             near_dip = True
+                        elif np.isfinite(prior.speed):
+                            toward = (wext - prior.speed) * prior.speed_rate > 0
+                            path = abs(prior.speed - wext) + abs(w - wext)
+                            rate = max(abs(prior.speed_rate), abs(speed_rate))
+                            if abs(prior.speed - wext) <= tol or (toward and path <= tol + rate * dt):
+                                near_dip = True
                 if not near_dip:
                     score += cfg.switch_penalty
             elif prior.curve >= 0 and prior.curve != cd['curve']:
@@ -584,6 +589,19 @@ def invert(table, frequency, frequency_variance, amplitude=float('nan'),
     dcdk = (c.damping[i + 1] - c.damping[i]) / (c.stiffness[i + 1] - c.stiffness[i])
     out.damping_variance = dcdk * dcdk * out.stiffness_variance
     return out
+
+
+def _ignore_sigint():
+    """Builder process setup: it shares the node's process group, so Ctrl-C / SIGINT is
+    for the node (which shuts the pool down); and it runs at a lower priority so the
+    table computation yields the CPU to the data path on a busy machine."""
+    import os
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        os.nice(10)
+    except OSError:
+        pass
 
 
 def _warm_up():
@@ -700,7 +718,8 @@ class TableBuilder:
             import concurrent.futures
             import multiprocessing
             self._pool = concurrent.futures.ProcessPoolExecutor(
-                max_workers=1, mp_context=multiprocessing.get_context('spawn'))
+                max_workers=1, mp_context=multiprocessing.get_context('spawn'),
+                initializer=_ignore_sigint)
         return self._pool
 
     def _in_process(self, fn, *args):
