@@ -10,23 +10,23 @@ rosbag2_bagfile_information:
       "range_g": 6.0, "seed": 0, "motor": {"back_emf_constant": 0.00135, "torque_constant":
       0.00135, "viscous_friction": 1.71e-08, "resistance": 11.811023622047244, "rotor_inertia":
       5e-09}}'
-    created: '2026-12-13T17:29:43Z'
+    created: '2026-12-13T18:23:05Z'
     experiment: beam1
     generator: ring_sensor_analysis run_experiment
     procedure: 'beam experiment #1: 0.75 V, setting #2, 13 levels x 10 s from rest'
     sensor_model: on
     simulated: 'true'
-    source_commit: 208db34
+    source_commit: 6c66ef9
   duration:
     nanoseconds: 130000000000
   files:
   - duration:
       nanoseconds: 130000000000
-    message_count: 33800
+    message_count: 32500
     path: beam1.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 33800
+  message_count: 32500
   relative_file_paths:
   - beam1.mcap
   ros_distro: rosbags
@@ -103,7 +103,7 @@ rosbag2_bagfile_information:
       type: ring_sensor_msgs/msg/GroundTruth
       type_description_hash: 
         RIHS01_e2c6ea16f63367a6cb15502dce001f46387bab1847f8a23d41a1a05faccd0647
-  - message_count: 2600
+  - message_count: 1300
     topic_metadata:
       name: /schedule_progress
       offered_qos_profiles:

@@ -7,24 +7,24 @@ rosbag2_bagfile_information:
       1000.0, "strobe": false, "motor": {"back_emf_constant": 0.00135, "torque_constant":
       0.00135, "viscous_friction": 1.71e-08, "resistance": 11.811023622047244, "rotor_inertia":
       5e-09}}'
-    created: '2026-12-13T17:29:59Z'
+    created: '2026-12-13T18:23:12Z'
     experiment: motor
     generator: ring_sensor_analysis run_experiment
     procedure: 'motor characterization: unloaded spin-ups at 1.5, 3.0, 5.0 V, 1 s
       each'
     sensor_model: accelerometer on, strobe off (exact speed)
     simulated: 'true'
-    source_commit: 102eabf
+    source_commit: 6c66ef9
   duration:
     nanoseconds: 3000000000
   files:
   - duration:
       nanoseconds: 3000000000
-    message_count: 6180
+    message_count: 6150
     path: motor.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 6180
+  message_count: 6150
   relative_file_paths:
   - motor.mcap
   ros_distro: rosbags
@@ -101,7 +101,7 @@ rosbag2_bagfile_information:
       type: ring_sensor_msgs/msg/GroundTruth
       type_description_hash: 
         RIHS01_e2c6ea16f63367a6cb15502dce001f46387bab1847f8a23d41a1a05faccd0647
-  - message_count: 60
+  - message_count: 30
     topic_metadata:
       name: /schedule_progress
       offered_qos_profiles:

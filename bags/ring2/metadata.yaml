@@ -9,23 +9,23 @@ rosbag2_bagfile_information:
       "x", "range_g": 6.0, "seed": 100, "full_scale_force": 8.0, "motor": {"back_emf_constant":
       0.00135, "torque_constant": 0.00135, "viscous_friction": 1.71e-08, "resistance":
       11.811023622047244, "rotor_inertia": 5e-09}}'
-    created: '2026-12-13T17:30:00Z'
+    created: '2026-12-13T18:23:12Z'
     experiment: ring2
     generator: ring_sensor_analysis run_experiment
     procedure: 'ring experiment #2: 0.75 V, setting #1, 2 s relaxed + 10 s grip'
     sensor_model: on
     simulated: 'true'
-    source_commit: 102eabf
+    source_commit: 6c66ef9
   duration:
     nanoseconds: 12000000000
   files:
   - duration:
       nanoseconds: 12000000000
-    message_count: 4320
+    message_count: 4200
     path: ring2.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 4320
+  message_count: 4200
   relative_file_paths:
   - ring2.mcap
   ros_distro: rosbags
@@ -102,7 +102,30 @@ rosbag2_bagfile_information:
       type: ring_sensor_msgs/msg/GroundTruth
       type_description_hash: 
         RIHS01_e2c6ea16f63367a6cb15502dce001f46387bab1847f8a23d41a1a05faccd0647
-  - message_count: 240
+  - message_count: 1200
+    topic_metadata:
+      name: /handgrip/wrench
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: geometry_msgs/msg/WrenchStamped
+      type_description_hash: 
+        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+  - message_count: 120
     topic_metadata:
       name: /schedule_progress
       offered_qos_profiles:
@@ -148,27 +171,4 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 1200
-    topic_metadata:
-      name: /handgrip/wrench
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 10
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: geometry_msgs/msg/WrenchStamped
-      type_description_hash: 
-        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
   version: 9
