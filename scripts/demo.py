@@ -99,7 +99,13 @@ def main():
     ex.add_node(node)
     truth, estimates, forces = [], [], []
     node.create_subscription(GroundTruth, 'ground_truth', truth.append, 100)
-    node.create_subscription(StiffnessEstimate, 'estimate', estimates.append, 100)
+    arrivals = []   # ROS time when each estimate arrived: latency = arrival - data stamp
+
+    def on_estimate(msg):
+        estimates.append(msg)
+        arrivals.append(node.get_clock().now().nanoseconds * 1e-9)
+
+    node.create_subscription(StiffnessEstimate, 'estimate', on_estimate, 100)
     node.create_subscription(WrenchStamped, 'grip_force', forces.append, 100)
     client = node.create_client(LoadPreset, '/ring_node/load_preset')
     rc = 1
@@ -135,7 +141,7 @@ def main():
                 print(f'{stamp_to_s(e.header.stamp) - stamp_to_s(truth[0].header.stamp):6.1f} '
                       f'{g.grip_force:11.2f} {e.grip_force:10.2f} {g.stiffness:13.0f} '
                       f'{e.stiffness:12.0f} {str(e.valid):>6}')
-        rc = report(np, truth, estimates, forces, out)
+        rc = report(np, truth, estimates, forces, out, arrivals)
     finally:
         node.destroy_node()
         rclpy.shutdown()
@@ -144,7 +150,7 @@ def main():
     return rc
 
 
-def report(np, truth, estimates, forces, out):
+def report(np, truth, estimates, forces, out, arrivals):
     if not truth or not estimates:
         print(f'demo: received {len(truth)} ground-truth and {len(estimates)} estimate '
               'messages: the pipeline did not run; see the node logs in', out)
@@ -172,6 +178,10 @@ def report(np, truth, estimates, forces, out):
     rms_k = math.sqrt(float(np.mean((ke[sel] - k_ref[sel]) ** 2)))
     k_range = float(kt.max() - kt.min()) or 1.0
     rate = (len(te) - 1) / (te[-1] - te[0]) if len(te) > 1 else float('nan')
+    latency = np.array(arrivals[:len(te)]) - te
+    print(f'demo: latency from the last sample of a window to its estimate: median '
+          f'{1e3 * np.median(latency):.0f} ms, 95th percentile '
+          f'{1e3 * np.percentile(latency, 95):.0f} ms')
     print(f'demo: RMS grip-force error {rms_f:.3f} N (full scale {ft.max():.1f} N); '
           f'RMS stiffness error {rms_k:.0f} N/m = {100 * rms_k / k_range:.1f} % of the '
           f'{kt.min():.0f}-{kt.max():.0f} N/m range; estimate rate {rate:.1f} Hz')
