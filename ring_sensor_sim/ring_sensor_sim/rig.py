@@ -961,14 +961,14 @@ class RingRig(Rig):
         ring = self._params_state['experiment'].ring
         n = len(rows)
         s = self._schedule
-        nfl = []
-        for r in rows:
-            tau = r[3]
-            if s is None:
-                nfl.append(self._values['normalized_force_level'])
-            else:
-                nfl.append(float(s.value.value_at(tau)))
-        nfl = np.clip(np.asarray(nfl, dtype=float), 0.0, 1.0) if n else np.zeros(0)
+        if not n:
+            nfl = np.zeros(0)
+        elif s is None:
+            nfl = np.full(n, float(self._values['normalized_force_level']))
+        else:           # one vectorized schedule lookup for the chunk's state samples
+            nfl = np.asarray(s.value.value_at(np.array([r[3] for r in rows], dtype=float)),
+                             dtype=float).reshape(n)
+        nfl = np.clip(nfl, 0.0, 1.0)
         return dict(skin_stiffness=np.asarray(ring.skin_stiffness(nfl), dtype=float),
                     muscle_stiffness=np.asarray(ring.muscle_stiffness(nfl), dtype=float),
                     normalized_force_level=nfl,

@@ -33,7 +33,6 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Header
 
 from ring_sensor_msgs.msg import AccelChunk, GroundTruth, MotorState, ScheduleProgress
 
@@ -68,7 +67,7 @@ def ns_to_time(ns: int) -> Time:
 
 def _f32(a) -> array.array:
     out = array.array('f')
-    out.frombytes(np.ascontiguousarray(a, dtype=np.float32).tobytes())
+    out.frombytes(np.ascontiguousarray(a, dtype=np.float32))   # buffer: one copy, no loop
     return out
 
 
@@ -153,7 +152,9 @@ class MessageBuilder:
         a = c.accel
         accel_ns = self.stamp_ns(n0)
         m = AccelChunk()
-        m.header = Header(stamp=ns_to_time(accel_ns), frame_id=fr['accel_frame_id'])
+        h = m.header                      # fill the default header (no second Header())
+        h.stamp = ns_to_time(accel_ns)
+        h.frame_id = fr['accel_frame_id']
         m.sequence = int(c.sequence)
         m.first_sample_index = int(n0)
         m.sample_rate = float(c.sample_rate)
@@ -175,7 +176,9 @@ class MessageBuilder:
         motor = []
         for st, seq, w, wv, ang, volt, cur, tq in cols:
             ms = MotorState()
-            ms.header = Header(stamp=st, frame_id=mframe)
+            h = ms.header
+            h.stamp = st                  # one Time per state sample, shared by its messages
+            h.frame_id = mframe
             ms.sequence = seq
             ms.angular_velocity = w
             ms.angular_velocity_variance = wv
@@ -193,7 +196,9 @@ class MessageBuilder:
                 tr.damping_ratio.tolist(), tr.system_mass.tolist(),
                 tr.normalized_force_level.tolist(), grip):
             g = GroundTruth()
-            g.header = Header(stamp=st, frame_id=bframe)
+            h = g.header
+            h.stamp = st
+            h.frame_id = bframe
             g.sequence = seq
             g.stiffness = k
             g.skin_stiffness = ks
@@ -209,7 +214,9 @@ class MessageBuilder:
             hframe = fr['handgrip_frame_id']
             for st, f in zip(stamps, grip):
                 w = WrenchStamped()
-                w.header = Header(stamp=st, frame_id=hframe)
+                h = w.header
+                h.stamp = st
+                h.frame_id = hframe
                 w.wrench.force.z = f        # load-cell handgrip: grip force along +z
                 wrench.append(w)
 
@@ -221,7 +228,7 @@ class MessageBuilder:
             self._last_progress_t = t_end
             p = progress if progress is not None else c.progress
             sp = ScheduleProgress()
-            sp.header = Header(stamp=ns_to_time(end_ns), frame_id='')
+            sp.header.stamp = ns_to_time(end_ns)
             sp.name = p.name
             sp.running = bool(p.running)
             sp.repeat = bool(p.repeat)
