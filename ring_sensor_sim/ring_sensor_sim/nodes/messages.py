@@ -67,7 +67,8 @@ def ns_to_time(ns: int) -> Time:
 
 def _f32(a) -> array.array:
     out = array.array('f')
-    out.frombytes(np.ascontiguousarray(a, dtype=np.float32))   # buffer: one copy, no loop
+    # through the buffer (byte view): one copy, no per-sample loop, no bytes temporary
+    out.frombytes(memoryview(np.ascontiguousarray(a, dtype=np.float32)).cast('B'))
     return out
 
 
