@@ -38,7 +38,7 @@ ROOT = os.path.dirname(HERE)
 for p in ('ring_sensor_estimator', 'ring_sensor_sim'):
     sys.path.insert(0, os.path.join(ROOT, p))
 
-from ring_sensor_sim.model import Schedule, Simulator, presets  # noqa: E402
+from ring_sensor_sim.model import OFF_BALANCE_SETTINGS, Schedule, Simulator, presets  # noqa: E402
 from ring_sensor_sim.sensor import SensorConfig, SensorModel  # noqa: E402
 from ring_sensor_estimator.core.estimator import EstimatorSettings, StiffnessEstimator  # noqa: E402
 from ring_sensor_estimator.core.inversion import invert  # noqa: E402
@@ -177,7 +177,7 @@ def bench_tracking(names, duration):
                 use = t > t[0] + 0.5
                 f = np.array([e.grip_force for e in out])[use]
                 k = np.array([e.stiffness for e in out])[use]
-                ft = 8.0 * np.interp(t[use], tt, tn)
+                ft = ex.ring.full_scale_force * np.interp(t[use], tt, tn)
                 kt = ex.ring.stiffness(np.interp(t[use], tt, tn))
                 res[track] = (math.sqrt(np.mean((f - ft) ** 2)), math.sqrt(np.mean((k - kt) ** 2)),
                               float(np.mean([e.valid for e in out])), centre, amp)
@@ -223,7 +223,8 @@ def bench_dds(seconds):
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOG_DIR')})
     lib = os.path.join(ROOT, 'install')
     ring = subprocess.Popen([os.path.join(lib, 'ring_sensor_sim/lib/ring_sensor_sim/ring_node'),
-                             '--ros-args', '-p', 'off_balance_mass:=0.00189', '-p', 'eccentricity:=0.00425',
+                             '--ros-args', '-p', f'off_balance_mass:={OFF_BALANCE_SETTINGS[1][0]!r}',
+                             '-p', f'eccentricity:={OFF_BALANCE_SETTINGS[1][1]!r}',
                              '-p', 'normalized_force_level:=0.6'], env=env, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     est = subprocess.Popen([os.path.join(lib, 'ring_sensor_estimator/lib/ring_sensor_estimator/estimator_node'),

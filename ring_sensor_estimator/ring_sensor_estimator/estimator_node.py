@@ -44,7 +44,7 @@ from std_msgs.msg import Header
 
 from ring_sensor_msgs.msg import AccelChunk, MotorState, StiffnessEstimate
 
-from ring_sensor_sim.model import MotorParams, ModelParameterError
+from ring_sensor_sim.model import MotorParams, ModelParameterError, presets
 
 from .core.estimator import EstimatorSettings, StiffnessEstimator
 from .core.flags import flag_names
@@ -57,6 +57,8 @@ RELIABLE_10 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          durability=DurabilityPolicy.VOLATILE)
 
 _MOTOR = MotorParams()
+#: defaults from the model library: ring experiment #1 (0.75 V, Table 3 setting #2)
+_EX = presets.ring_experiment(1)
 _D, _I, _S, _B = (ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER,
                   ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL)
 
@@ -64,9 +66,9 @@ _D, _I, _S, _B = (ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGE
 PARAMS = {
     'model': (_S, 'ring', "body the motor shakes: 'ring' (finger, Figure 5 mapping) or 'beam' "
               "(brass cantilever, Table 6 / Figure 19)", None, False),
-    'voltage': (_D, 0.75, '[V] motor supply voltage', (0.01, 24.0), False),
-    'off_balance_mass': (_D, 1.01e-3, '[kg] off-balance mass m (Table 3)', (1e-6, 1.0), False),
-    'eccentricity': (_D, 2.11e-3, '[m] eccentricity l (Table 3)', (1e-6, 0.1), False),
+    'voltage': (_D, _EX.voltage, '[V] motor supply voltage', (0.01, 24.0), False),
+    'off_balance_mass': (_D, _EX.off_balance_mass, '[kg] off-balance mass m (Table 3)', (1e-6, 1.0), False),
+    'eccentricity': (_D, _EX.eccentricity, '[m] eccentricity l (Table 3)', (1e-6, 0.1), False),
     'system_mass': (_D, 0.0, '[kg] vibrating mass M of Eq. 9 without m; 0 = the body model '
                     '(ring: Eq. 11-12; beam: always Table 6)', (0.0, 100.0), False),
     'motor.back_emf_constant': (_D, _MOTOR.back_emf_constant, '[V s/rad] back-EMF constant Kb',
@@ -78,7 +80,7 @@ PARAMS = {
     'motor.resistance': (_D, _MOTOR.resistance, '[ohm] winding resistance R', (1e-3, 1e6), False),
     'motor.rotor_inertia': (_D, _MOTOR.rotor_inertia, '[kg m^2] rotor inertia J', (1e-15, 1.0),
                             False),
-    'full_scale_force': (_D, 8.0, '[N] grip force at normalized force level 1 (section 3.2.3)',
+    'full_scale_force': (_D, _EX.ring.full_scale_force, '[N] grip force at normalized force level 1 (section 3.2.3)',
                          (1e-3, 1e4), False),
     'window_duration': (_D, 0.15, '[s] analysis window length (longer: more precise, slower)',
                         (0.01, 5.0), False),

@@ -8,13 +8,16 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from conftest import spin_until
+from ring_sensor_sim.model import presets
 
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE)
 
 # ring experiment #2 (thesis 2.3.3.1): 0.75 V, setting #1 (1.89 g, 4.25 mm); its speed
 # rises monotonically with stiffness above ~500 N/m (NFL > 0.1)
-RING2 = {'voltage': 0.75, 'off_balance_mass': 1.89e-3, 'eccentricity': 4.25e-3}
+_EX2 = presets.ring_experiment(2)
+RING2 = {'voltage': _EX2.voltage, 'off_balance_mass': _EX2.off_balance_mass,
+         'eccentricity': _EX2.eccentricity}
 
 
 def stamp_s(stamp):

@@ -8,13 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from ring_sensor_sim.model import Schedule, Simulator, presets
+from ring_sensor_sim.model import RingParams, Schedule, Simulator, presets
 from ring_sensor_sim.sensor import SensorConfig, SensorModel
 from ring_sensor_estimator import calibrate
 from ring_sensor_estimator.core.estimator import EstimatorSettings, StiffnessEstimator
 from ring_sensor_estimator.core.flags import FLAG_CALIBRATED
 from ring_sensor_estimator.core.grip import Calibration, CalibrationError
 from ring_sensor_estimator.core.window import Chunk
+
+FULL_SCALE = RingParams().full_scale_force     # [N] at NFL 1 (the model's, section 3.2.3)
 
 FS = 10_000.0
 EX = presets.ring_experiment(2)
@@ -80,7 +82,7 @@ def write_bag(path, estimates=None, chunks=None, truth=None, wrench=False):
                     m = T['ring_sensor_msgs/msg/GroundTruth'](
                         header=hdr(t), sequence=i, stiffness=0.0, skin_stiffness=0.0,
                         muscle_stiffness=0.0, damping=0.0, damping_ratio=0.0, system_mass=0.0,
-                        normalized_force_level=float(f) / 8.0, grip_force=float(f))
+                        normalized_force_level=float(f) / FULL_SCALE, grip_force=float(f))
                     items.append((t, c, 'ring_sensor_msgs/msg/GroundTruth', m))
         if estimates is not None:
             c = w.add_connection('/estimate', 'ring_sensor_msgs/msg/StiffnessEstimate', typestore=store)
@@ -109,7 +111,7 @@ def write_bag(path, estimates=None, chunks=None, truth=None, wrench=False):
 def squeeze():
     # one squeeze on the monotone part of ring #2 (NFL 0.15 -> 1 -> 0.15 over 6 s)
     chunks, tt, tn = simulate([0.0, 3.0, 6.0], [0.15, 1.0, 0.15], 6.0)
-    return chunks, tt, 8.0 * tn, run_estimator(chunks)
+    return chunks, tt, FULL_SCALE * tn, run_estimator(chunks)
 
 
 @pytest.mark.parametrize('source', ['estimate', 'accel', 'wrench'])
@@ -142,7 +144,7 @@ def test_calibration_round_trip_from_a_bag(tmp_path, squeeze, source):
     assert all(e.flags & FLAG_CALIBRATED for e in ests2)
     t2 = np.array([e.stamp for e in ests2])
     # estimates describe the window's last sample (sweep fit + motor-lag correction)
-    f_true = np.interp(t2, tt2, 8.0 * tn2)
+    f_true = np.interp(t2, tt2, FULL_SCALE * tn2)
     f_est = np.array([e.grip_force for e in ests2])
     use = t2 > t2[0] + 0.5
     rms = float(np.sqrt(np.mean((f_est[use] - f_true[use]) ** 2)))

@@ -61,8 +61,9 @@ def test_constant_stiffness_levels_recovered(ring2, nfl):
     sd = np.sqrt(last.stiffness_variance)
     assert abs(last.stiffness - K) <= 3 * sd
     # 5 % of the ring's stiffness range as the accuracy target, with margin
-    assert abs(last.stiffness - K) < 0.05 * (5016.1 - 26.0)
-    assert last.grip_force == pytest.approx(8.0 * nfl, abs=3 * np.sqrt(last.grip_force_variance) + 1e-3)
+    assert abs(last.stiffness - K) < 0.05 * (ex.ring.stiffness(1.0) - ex.ring.stiffness(0.0))
+    assert last.grip_force == pytest.approx(
+        presets.ring_experiment(1).ring.full_scale_force * nfl, abs=3 * np.sqrt(last.grip_force_variance) + 1e-3)
     # stamps: the time of each window's last sample, 1/output_rate apart
     stamps = np.array([e.stamp for e in out])
     np.testing.assert_allclose(np.diff(stamps), 0.05, atol=1e-9)

@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import qos_profile_sensor_data
 
 from ring_sensor_msgs.msg import AccelChunk, GroundTruth, StiffnessEstimate
+from ring_sensor_sim.model import RingParams
 
 from node_helpers import (RING2, RELIABLE, Recorder, get_parameters, ros_args, set_parameters,
                           spin_for, stamp_s, wait_for)
@@ -181,7 +182,7 @@ def test_source_parameter_events_are_followed(ros_process, rclpy_node):
     spin_for(rclpy_node, 3.0)
     late = [e for e in ests.msgs[n0:] if e.valid][-5:]
     assert late, 'no valid estimate after the voltage change'
-    truth_k = 26.0 + 0.6 * (5016.1 - 26.0)
+    truth_k = RingParams().stiffness(0.6)          # the ring node's NFL 0.6, from the model
     for e in late:
         assert abs(e.stiffness - truth_k) <= 3 * math.sqrt(e.stiffness_variance) + 0.01 * truth_k
 

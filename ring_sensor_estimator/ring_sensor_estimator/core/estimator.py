@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from ring_sensor_sim.model import BeamParams, MotorParams, RingParams
+from ring_sensor_sim.model import BeamParams, MotorParams, RingParams, presets
 
 from .flags import (BRANCH_UNKNOWN, FLAG_AMBIGUOUS, FLAG_CALIBRATED, FLAG_GAP, FLAG_NO_SIGNAL,
                     FLAG_OUT_OF_RANGE, FLAG_SATURATED, FLAG_TABLE_STALE, is_valid)
@@ -30,20 +30,24 @@ PUBLISHED_FLAGS = 0x7F   # the message's bits; internal FIT_FLAG_* bits are not 
 
 NAN = float('nan')
 
+#: defaults from the model library: ring experiment #1 (0.75 V, Table 3 setting #2) and the
+#: ring's full-scale force (section 3.2.3)
+_DEFAULT_EXPERIMENT = presets.ring_experiment(1)
+
 
 @dataclass(frozen=True)
 class EstimatorSettings:
     """Configuration of the estimator (SI units)."""
 
     model: str = 'ring'                      # 'ring' | 'beam'
-    voltage: float = 0.75                    # [V]
-    off_balance_mass: float = 1.01e-3        # [kg]
-    eccentricity: float = 2.11e-3            # [m]
+    voltage: float = _DEFAULT_EXPERIMENT.voltage                    # [V]
+    off_balance_mass: float = _DEFAULT_EXPERIMENT.off_balance_mass  # [kg]
+    eccentricity: float = _DEFAULT_EXPERIMENT.eccentricity          # [m]
     system_mass: Optional[float] = None      # [kg] None: the body's own (ring: RingParams)
     motor: MotorParams = field(default_factory=MotorParams)
     ring: RingParams = field(default_factory=RingParams)
     beam: BeamParams = field(default_factory=BeamParams)
-    full_scale_force: float = 8.0            # [N] grip force at NFL 1
+    full_scale_force: float = _DEFAULT_EXPERIMENT.ring.full_scale_force   # [N] at NFL 1
     window_duration: float = 0.15            # [s] (tracking 2 Hz vs precision: README)
     output_rate: float = 20.0                # [Hz]
     table_points: int = 2001

@@ -51,11 +51,15 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ring_sensor_sim.model import (BeamParams, MotorParams, RingParams, load_torque, presets,
-                                   steady_map)
+from ring_sensor_sim.model import (BeamParams, MotorParams, RingParams, load_torque,
+                                   natural_frequency, presets, rotating_inertia, steady_map)
 
 from .flags import (BRANCH_SUBCRITICAL, BRANCH_SUPERCRITICAL, BRANCH_UNKNOWN, FLAG_AMBIGUOUS,
                     FLAG_NO_SIGNAL, FLAG_OUT_OF_RANGE, FLAG_TABLE_STALE)
+
+#: default configuration: the thesis's ring experiment #1 (0.75 V, Table 3 setting #2),
+#: from the model library (never a copy of its numbers)
+_DEFAULT_EXPERIMENT = presets.ring_experiment(1)
 
 __all__ = ['TableSpec', 'InversionTable', 'InversionConfig', 'Inversion', 'Prior',
            'build_table', 'invert', 'TableBuilder']
@@ -66,9 +70,9 @@ class TableSpec:
     """Everything a table depends on (hashable: equal specs give equal tables)."""
 
     kind: str = 'ring'                       # 'ring' | 'beam' | 'custom'
-    voltage: float = 0.75                    # [V]
-    off_balance_mass: float = 1.01e-3        # [kg]
-    eccentricity: float = 2.11e-3            # [m]
+    voltage: float = _DEFAULT_EXPERIMENT.voltage                    # [V]
+    off_balance_mass: float = _DEFAULT_EXPERIMENT.off_balance_mass  # [kg]
+    eccentricity: float = _DEFAULT_EXPERIMENT.eccentricity          # [m]
     system_mass: Optional[float] = None      # [kg] M; None = the body's own (ring/custom)
     motor: MotorParams = field(default_factory=MotorParams)
     ring: RingParams = field(default_factory=RingParams)
@@ -251,7 +255,7 @@ def build_table(spec, refine=True):
     stable = np.asarray(mp.stable, bool) & np.isfinite(speeds)
     amp = np.asarray(mp.acceleration_amplitude, float)
     M = np.asarray(arr['system_mass'], float)
-    wn = np.sqrt(K / (M + spec.off_balance_mass))
+    wn = np.asarray(natural_frequency(K, M, spec.off_balance_mass), float)
     C = np.asarray(arr['damping'], float)
     curves = _curves(K, speeds, stable, amp, wn, C, M)
     for c in curves:
@@ -271,7 +275,7 @@ def _time_constant(spec, c):
     section 7, with the model's ``load_torque`` H); linearised at a stable root
     ``tau = (J + m l^2) / (b + dH/dw)`` with b = nu + Kb Kt / R (MotorParams.speed_damping).
     The estimator uses it to undo the motor's lag when the speed changes (tracking)."""
-    inertia = spec.motor.rotor_inertia + spec.off_balance_mass * spec.eccentricity ** 2
+    inertia = rotating_inertia(spec.off_balance_mass, spec.eccentricity, spec.motor)
     w = c.speed
     dw = 1e-5 * w
 
