@@ -32,7 +32,6 @@ setup(
         'console_scripts': [
             'estimator_node = ring_sensor_estimator.estimator_node:main',
             'calibrate = ring_sensor_estimator.calibrate:main',
-            'estimator_demo = ring_sensor_estimator.demo:main',
         ],
     },
 )
