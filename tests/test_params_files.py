@@ -1,4 +1,5 @@
-"""Every thesis parameter file loads into the nodes that use it (real processes started
+"""Every thesis parameter file loads into every node that uses it (simulator, estimator and
+the DAQ driver) (real processes started
 with ``--ros-args --params-file``), and each node reports, through the real
 ``GetParameters`` service, the values of the thesis setting as the model library's presets
 define them. Source and estimator load the same file, so they agree by construction; this
@@ -74,7 +75,8 @@ def test_every_params_file_loads_into_source_and_estimator(ros_process, rclpy_no
     procs = []
     for i, (fname, setting, pkg, exe, model) in enumerate(CASES):
         params = str(CONFIG / fname)
-        for p, e in ((pkg, exe), ('ring_sensor_estimator', 'estimator_node')):
+        for p, e in ((pkg, exe), ('ring_sensor_estimator', 'estimator_node'),
+                     ('ring_sensor_daq', 'daq_node')):
             ns = f'/pf{i}'
             proc = ros_process(p, e, ros_args=['--params-file', params, '-r', f'__ns:={ns}'])
             procs.append((fname, setting, model, f'{ns}/{e}', proc))

@@ -38,7 +38,7 @@ def generate_launch_description():
                                                          'ring_experiment_1.yaml'),
                               description='configuration shared by source and estimator'),
         DeclareLaunchArgument('daq_params_file',
-                              default_value=os.path.join(daq_share, 'config', 'daq.yaml'),
+                              default_value=os.path.join(daq_share, 'config', 'usb6009_ring.yaml'),
                               description='driver settings (source:=daq)'),
         DeclareLaunchArgument('preset', default_value='ring_grip',
                               description='simulator schedule started at start-up'),

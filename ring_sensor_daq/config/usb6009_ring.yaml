@@ -1,14 +1,13 @@
-# Ring rig: MMA7361L on an NI USB-6009 (RSE, X/Y/Z on ai0..ai2), motor on a bench supply
-# set by hand (no AO), ring 1 in namespace /ring1. One file for source and estimator:
-#   daq_node --ros-args -r __ns:=/ring1 --params-file usb6009_ring.yaml
-#   estimator_node --ros-args -r __ns:=/ring1 --params-file usb6009_ring.yaml \
+# Driver settings of a ring rig: MMA7361L on an NI USB-6009 (RSE, X/Y/Z on ai0..ai2), motor
+# on a bench supply set by hand (no AO). Hardware only: the rig's configuration (voltage,
+# off-balance mass, eccentricity, masses, motor constants) comes from the thesis setting
+# file both the driver and the estimator load, so the two cannot disagree:
+#   SETTING=$(ros2 pkg prefix ring_sensor_sim)/share/ring_sensor_sim/config/ring_experiment_1.yaml
+#   daq_node --ros-args -r __ns:=/ring1 --params-file $SETTING --params-file usb6009_ring.yaml
+#   estimator_node --ros-args -r __ns:=/ring1 --params-file $SETTING \
 #       -p source_node:=/ring1/daq_node -p model:=ring
-/**:
-  ros__parameters:
-    voltage: 0.75               # [V] bench supply reading (thesis ring experiments)
-    off_balance_mass: 0.00101   # [kg] off-balance setting 2 (Table 3)
-    eccentricity: 0.00211       # [m]
-/ring1/daq_node:
+# or: ros2 launch ring_sensor_daq daq_bringup.launch.py namespace:=ring1
+/**/daq_node:
   ros__parameters:
     backend: nidaqmx
     daqmx.device: Dev1

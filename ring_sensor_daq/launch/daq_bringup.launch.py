@@ -22,6 +22,8 @@ from lifecycle_msgs.msg import Transition
 
 def generate_launch_description():
     share = get_package_share_directory('ring_sensor_daq')
+    setting = os.path.join(get_package_share_directory('ring_sensor_sim'), 'config',
+                           'ring_experiment_1.yaml')
     driver = LifecycleNode(
         package='ring_sensor_daq', executable='daq_node', name='daq_node',
         namespace=LaunchConfiguration('namespace'), output='screen',
@@ -37,12 +39,12 @@ def generate_launch_description():
             transition_id=Transition.TRANSITION_ACTIVATE))]))
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value=''),
-        DeclareLaunchArgument('params_file',
-                              default_value=os.path.join(share, 'config', 'daq.yaml'),
-                              description='shared rig configuration (voltage, masses, ...)'),
+        DeclareLaunchArgument('params_file', default_value=setting,
+                              description='rig configuration shared with the estimator '
+                                          '(voltage, masses, motor constants)'),
         DeclareLaunchArgument('daq_params_file',
-                              default_value=os.path.join(share, 'config', 'daq.yaml'),
-                              description='driver settings (backend, port, calibration)'),
+                              default_value=os.path.join(share, 'config', 'usb6009_ring.yaml'),
+                              description='driver settings (backend, channels, calibration)'),
         DeclareLaunchArgument('record', default_value='false',
                               description='record the driver topics to a bag'),
         DeclareLaunchArgument('bag_path', default_value='daq_bag',
