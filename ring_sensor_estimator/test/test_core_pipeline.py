@@ -30,7 +30,7 @@ def run(ex, nfl, duration, est, sensor=None, settle=1.0, drop=None, t0=0.0):
     sim.advance(int(settle * FS))
     sm = SensorModel(sensor or SensorConfig(axes='x', vibration_axis='x'), sample_rate=FS)
     out = []
-    first = 0
+    first = int(round(settle * FS))   # the source's sample counter includes the settle
     for k in range(int(duration * FS) // CHUNK):
         c = sim.advance(CHUNK)
         r = sm.measure_accel(c.acceleration)
@@ -192,7 +192,8 @@ def test_a_wrong_continuity_prior_is_dropped_when_the_amplitude_contradicts_it(r
           .invert(table, w, 0.01).candidates]
     k_wrong = max(ks)
     assert k_wrong > 1000.0
-    est._prior = Prior(k_wrong, 25.0, 0.0, 0, int(c.piece[np.searchsorted(c.stiffness, k_wrong)]), w)
+    # the previous estimate: just before the data (run() stamps from the 1 s settle on)
+    est._prior = Prior(k_wrong, 25.0, 1.0, 0, int(c.piece[np.searchsorted(c.stiffness, k_wrong)]), w)
     resets = est.counts['prior_resets']
     out, _ = run(ex, nfl, 0.4, est, t0=0.0)
     assert est.counts['prior_resets'] > resets

@@ -15,12 +15,13 @@ from typing import Optional
 
 import numpy as np
 
-from ring_sensor_sim.model import BeamParams, MotorParams, RingParams, presets
+from ring_sensor_sim.model import BeamParams, MotorParams, RingParams, presets, rotating_inertia
 
 from .flags import (BRANCH_UNKNOWN, FLAG_AMBIGUOUS, FLAG_CALIBRATED, FLAG_GAP, FLAG_NO_SIGNAL,
                     FLAG_OUT_OF_RANGE, FLAG_SATURATED, FLAG_TABLE_STALE, is_valid)
 from .grip import Calibration, GripMapping
-from .inversion import InversionConfig, Prior, TableBuilder, TableSpec, invert
+from .inversion import (UNREFINED_SPEED_TOLERANCE, InversionConfig, Prior, TableBuilder, TableSpec,
+                        invert)
 from .spectral import SpectralConfig, estimate_tone
 from .window import Chunk, SlidingWindow
 
@@ -145,7 +146,8 @@ class StiffnessEstimator:
         self._speed = None          # (stamp, speed, variance) of an external speed reading
         self._apply(self.settings, reset_window=True)
         self.counts = {'estimates': 0, 'valid': 0, 'saturated': 0, 'gap': 0, 'ambiguous': 0,
-                       'no_signal': 0, 'out_of_range': 0, 'stale': 0, 'prior_resets': 0}
+                       'no_signal': 0, 'out_of_range': 0, 'stale': 0, 'prior_resets': 0,
+                       'spin_up': 0}
 
     # -- configuration ------------------------------------------------------------------
     def _apply(self, s, reset_window):
@@ -189,6 +191,22 @@ class StiffnessEstimator:
         or unknown (-1) are ignored."""
         if np.isfinite(speed) and np.isfinite(variance) and variance > 0:
             self._speed = (float(stamp), float(speed), float(variance))
+
+    @property
+    def spin_up_time(self):
+        """[s] after a source's sample index 0 during which estimates are not valid.
+
+        Sample index 0 is a source's start, where the motor starts from rest. Until the
+        speed has settled to within the table's model tolerance of a stationary speed
+        (first-order lag: ln(1 / tolerance) spin-up time constants (J + m l^2) / b of the
+        rotor with its off-balance mass, MotorParams.time_constant) and one window has
+        passed, the measured speed is the motor's own transient, not the stationary speed
+        of any stiffness (read as one, it lands on an arbitrary branch).
+        """
+        s = self.settings
+        tau = s.motor.time_constant(rotating_inertia(s.off_balance_mass, s.eccentricity, s.motor)
+                                    - s.motor.rotor_inertia)
+        return s.window_duration + tau * math.log(1.0 / UNREFINED_SPEED_TOLERANCE)
 
     @property
     def window_stats(self):
@@ -296,6 +314,10 @@ class StiffnessEstimator:
             flags |= FLAG_CALIBRATED
             if not self.calibration.in_range(wq, tone.amplitude):
                 flags |= FLAG_OUT_OF_RANGE
+        if (win.end_index + 1) / win.sample_rate < self.spin_up_time:
+            flags |= FLAG_AMBIGUOUS            # spin-up transient: branch not established
+            self._prior = None                 # and no continuity from it
+            self.counts['spin_up'] += 1
         e.flags = int(flags)
         e.valid = bool(tone.ok and np.isfinite(e.stiffness) and is_valid(flags))
         c = self.counts
