@@ -122,3 +122,65 @@ def test_ring_node_stops_cleanly_on_signal(ros_process, rclpy_node, sig):
     """Fast mode publishes almost all the time: a signal lands inside a publishing timer
     callback; the node must still exit 0 without a traceback."""
     check_clean_stop(ros_process, rclpy_node, 'ring_node', sig, 'fast')
+
+
+_SLOW_READER = r'''
+import sys, rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ring_sensor_msgs.msg import AccelChunk, GroundTruth
+rclpy.init()
+node = rclpy.create_node('slow_reader')
+qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                 reliability=ReliabilityPolicy.RELIABLE)
+n = {'accel': 0, 'truth': 0}
+node.create_subscription(AccelChunk, '/accel', lambda m: n.__setitem__('accel', n['accel'] + 1), qos)
+node.create_subscription(GroundTruth, '/ground_truth',
+                         lambda m: n.__setitem__('truth', n['truth'] + 1), qos)
+want_accel, want_truth = int(sys.argv[1]), int(sys.argv[2])
+print('ready', flush=True)
+idle = 0                       # consecutive empty 50 ms spins (a SIGSTOP does not count)
+while idle < 100 and (n['accel'] < want_accel or n['truth'] < want_truth):
+    before = n['accel'] + n['truth']
+    rclpy.spin_once(node, timeout_sec=0.05)
+    idle = idle + 1 if n['accel'] + n['truth'] == before else 0
+print('got', n['accel'], n['truth'], flush=True)
+'''
+
+
+def test_fast_mode_loses_nothing_to_a_lagging_reliable_reader(ros_process, rclpy_node,
+                                                              tmp_path):
+    """A reliable reader that stops taking data for 30 s of simulated time (a process frozen
+    with SIGSTOP: the extreme of a starved subscriber on a busy machine) still gets every
+    accel chunk and every ground_truth message once it resumes: the fast-mode history holds
+    100 s of simulated data on every topic. It used to be 2000 messages on every topic:
+    20 s of 100 Hz ground_truth, so a lagging reader lost ground_truth (not accel)."""
+    import os
+    import subprocess
+    import sys
+    from rosgraph_msgs.msg import Clock
+    T, lag = 40.0, 30.0            # s simulated; the reader is frozen for the first `lag` s
+    script = tmp_path / 'slow_reader.py'
+    script.write_text(_SLOW_READER)
+    reader = subprocess.Popen([sys.executable, str(script), str(int(T * 20)), str(int(T * 100))],
+                              stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert reader.stdout.readline().strip() == 'ready'
+        clock = Recorder(rclpy_node, Clock, '/clock', RELIABLE)
+        proc = ros_process('ring_sensor_sim', 'ring_node', ros_args=[
+            '-p', 'clock_mode:=fast', '-p', f'duration:={T}', '-p', 'wait_for_subscribers:=1',
+            '-p', 'max_real_time_factor:=10.0'])
+        wait_for(rclpy_node, lambda: len(clock) > 0, 30.0, 'streaming (reader matched)')
+        os.kill(reader.pid, signal.SIGSTOP)       # matched, then stops acknowledging
+        wait_for(rclpy_node, lambda: len(clock) and stamp_s(clock.msgs[-1].clock) >= lag,
+                 60.0, f'{lag} s of simulated time')
+        assert proc.alive(), proc.output()
+        os.kill(reader.pid, signal.SIGCONT)
+        out, _ = reader.communicate(timeout=90)
+        assert out.split() == ['got', str(int(T * 20)), str(int(T * 100))], out
+        wait_for(rclpy_node, lambda: not proc.alive(), 30.0, 'ring_node to finish')
+        assert proc.proc.returncode == 0, proc.output()
+    finally:
+        if reader.poll() is None:
+            os.killpg(reader.pid, signal.SIGCONT)
+            os.killpg(reader.pid, signal.SIGKILL)
+            reader.wait()

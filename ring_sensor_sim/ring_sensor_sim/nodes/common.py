@@ -63,8 +63,12 @@ RELIABLE_10 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 RELIABLE_50 = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                          reliability=ReliabilityPolicy.RELIABLE)
 
-#: reliable writer history in fast mode (samples of each topic kept until acknowledged)
+#: reliable writer history in fast mode: every topic keeps FAST_MODE_HISTORY s of simulated
+#: data (accel 2000 chunks, ground_truth / wrench 10,000 at 100 Hz), at least
+#: FAST_MODE_DEPTH and at most FAST_MODE_MAX_DEPTH samples, until acknowledged
 FAST_MODE_DEPTH = 2000
+FAST_MODE_HISTORY = 100.0
+FAST_MODE_MAX_DEPTH = 100_000
 
 _TYPES = {'float': ParameterType.PARAMETER_DOUBLE, 'int': ParameterType.PARAMETER_INTEGER,
           'bool': ParameterType.PARAMETER_BOOL, 'str': ParameterType.PARAMETER_STRING}
@@ -113,17 +117,21 @@ class SimNode(Node):
         for name in self.frames:
             self._frames[name] = self.get_parameter(name).value
 
-        self._pub_accel = self.create_publisher(AccelChunk, 'accel', self.data_qos(ACCEL_QOS))
+        chunk_rate = self._rig.sample_rate / self._rig.chunk_size
+        state_rate = self._rig.state_rate
+        self._pub_accel = self.create_publisher(AccelChunk, 'accel',
+                                                self.data_qos(ACCEL_QOS, chunk_rate))
         self._pub_motor = self.create_publisher(MotorState, 'motor_state', qos_profile_sensor_data)
         self._pub_truth = self.create_publisher(GroundTruth, 'ground_truth',
-                                                self.data_qos(RELIABLE_50))
+                                                self.data_qos(RELIABLE_50, state_rate))
         self._pub_progress = self.create_publisher(ScheduleProgress, 'schedule_progress',
-                                                   self.data_qos(RELIABLE_10))
+                                                   self.data_qos(RELIABLE_10, 10.0))
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_10)
-        self._pub_clock = (self.create_publisher(Clock, '/clock', self.data_qos(RELIABLE_10))
+        self._pub_clock = (self.create_publisher(Clock, '/clock',
+                                                 self.data_qos(RELIABLE_10, chunk_rate))
                            if self._mode == 'fast' else None)
         self._pub_wrench = (self.create_publisher(WrenchStamped, 'handgrip/wrench',
-                                                  self.data_qos(RELIABLE_50))
+                                                  self.data_qos(RELIABLE_50, state_rate))
                             if self.has_wrench else None)
         self._builder = MessageBuilder(self._frames, self._rig.sample_rate,
                                        wrench=self.has_wrench)
@@ -160,12 +168,17 @@ class SimNode(Node):
             f'{self._rig.state_rate:g} Hz, clock_mode {self._mode}, duration '
             f'{self._duration:g} s, preset {preset or "-"}; {self._rig.configuration}')
 
-    def data_qos(self, qos: QoSProfile) -> QoSProfile:
-        """Reliable data QoS: the contract's depth in real time; in fast mode a history of
-        FAST_MODE_DEPTH, so a reliable reader that lags a burst (a busy CPU) loses nothing."""
+    def data_qos(self, qos: QoSProfile, rate: float) -> QoSProfile:
+        """Reliable data QoS: the contract's depth in real time. In fast mode a history of
+        FAST_MODE_HISTORY s of simulated data at ``rate`` [messages per simulated second],
+        so a reliable reader that lags (a starved CPU) loses nothing: with one depth for
+        all topics, 100 Hz ground_truth overflowed (lost) after 20 s of lag, while the
+        20 Hz accel still had room."""
         if self._mode != 'fast':
             return qos
-        return QoSProfile(history=qos.history, depth=max(qos.depth, FAST_MODE_DEPTH),
+        depth = min(FAST_MODE_MAX_DEPTH,
+                    max(qos.depth, FAST_MODE_DEPTH, int(math.ceil(FAST_MODE_HISTORY * rate))))
+        return QoSProfile(history=qos.history, depth=depth,
                           reliability=qos.reliability, durability=qos.durability)
 
     # ------------------------------------------------------------ parameters
