@@ -12,7 +12,8 @@ within a tolerance derived from the physics of the measurement:
 
 A wrong branch (e.g. ~700 N/m while the truth is 5000 N/m) or the motor's spin-up from
 rest read as a stationary speed (~2800 N/m at NFL 0) exceeds this by an order of
-magnitude. The grip must also be tracked (enough valid estimates on the stiff side of
+magnitude. The same holds when the ODE-refined table replaces the first one mid-grip
+(after the dip). The grip must also be tracked (enough valid estimates on the stiff side of
 the dip), so flagging everything cannot pass.
 """
 
@@ -23,17 +24,39 @@ from ring_sensor_sim.model import presets
 from ring_sensor_sim.rig import RingRig
 from ring_sensor_estimator.core.estimator import EstimatorSettings, StiffnessEstimator, chunk_from_arrays
 from ring_sensor_estimator.core.flags import FLAG_AMBIGUOUS
+from ring_sensor_estimator.core.inversion import build_table, refine_table
 
 SETTLE = 2.0      # [s] at NFL 0 before the grip (the demo's settle)
 AFTER = 11.0      # [s] ring_grip (10 s) + 1 s
 
 
-def run_grip(n):
+class SwapBuilder:
+    """The energy-balance table first, its ODE-refined version from ``swap_at`` [s] on
+    (as the node's background builder delivers it, here at a chosen moment mid-grip)."""
+
+    def __init__(self, spec, swap_at):
+        self.first = build_table(spec, refine=False)
+        self.second = refine_table(self.first)
+        self.swap_at, self.table, self.stale, self.error = swap_at, self.first, False, None
+
+    def request(self, spec):
+        pass
+
+    def flags(self):
+        return 0
+
+    def close(self):
+        pass
+
+
+def run_grip(n, swap_at=None):
     ex = presets.ring_experiment(n)
-    est = StiffnessEstimator(EstimatorSettings(voltage=ex.voltage, off_balance_mass=ex.off_balance_mass,
-                                               eccentricity=ex.eccentricity))
+    settings = EstimatorSettings(voltage=ex.voltage, off_balance_mass=ex.off_balance_mass,
+                                 eccentricity=ex.eccentricity)
+    swap = SwapBuilder(settings.table_spec(), swap_at) if swap_at is not None else None
+    est = StiffnessEstimator(settings, builder=swap)
     try:
-        assert est.builder.wait(120.0, refined=True), est.builder.error
+        assert est.builder.wait(120.0, refined=True) if swap is None else True
         rig = RingRig.from_experiment(n)
         settle = int(round(SETTLE / rig.chunk_duration))
         out, tt, kt = [], [], []
@@ -44,6 +67,8 @@ def run_grip(n):
             ch = chunk_from_arrays(c.first_sample_index, c.sample_rate, c.accel.x,
                                    c.accel.saturated_count, stamp=c.t0, sequence=c.sequence,
                                    sensor_range=c.accel.range)
+            if swap is not None and c.t0 >= swap.swap_at:
+                swap.table = swap.second
             out += est.push(ch)
             tt += list(np.asarray(c.truth.t, float))
             kt += list(np.asarray(c.truth.stiffness, float))
@@ -52,9 +77,10 @@ def run_grip(n):
         est.close()
 
 
-@pytest.fixture(scope='module', params=[1, 2])
+@pytest.fixture(scope='module', params=[(1, None), (2, None), (1, SETTLE + 3.0)],
+                ids=['ring1', 'ring2', 'ring1-refined-table-mid-grip'])
 def grip(request):
-    return run_grip(request.param)
+    return run_grip(*request.param)
 
 
 def test_valid_estimates_within_physics_tolerance(grip):

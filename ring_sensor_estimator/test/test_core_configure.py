@@ -83,3 +83,31 @@ def test_a_real_change_rebuilds_and_drops_the_prior(running):
     assert est._prior is None
     assert est.builder.wait(60.0)
     assert len(build.specs) == builds + 1 and build.specs[-1].voltage == pytest.approx(0.8)
+
+
+def test_prior_carried_onto_a_new_table_by_branch_not_index():
+    """A table replaced for the same configuration (the ODE-refined one landing mid-grip)
+    may number its curves/pieces differently: the continuity prior keeps its branch."""
+    import dataclasses
+    from ring_sensor_estimator.core.estimator import _remap_prior
+    from ring_sensor_estimator.core.inversion import Prior, refine_table
+    ex = presets.ring_experiment(1)
+    spec = EstimatorSettings(voltage=ex.voltage, off_balance_mass=ex.off_balance_mass,
+                             eccentricity=ex.eccentricity, ode_points=9).table_spec()
+    t0 = build_table(spec, refine=False)
+    c = t0.curves[0]
+    assert len(c.extrema) >= 1                      # ring #1 has its speed dip
+    K = ex.ring.stiffness(0.8)                      # stiff side, beyond the dip
+    i = int(np.searchsorted(c.stiffness, K))
+    w = float(np.interp(K, c.stiffness, c.speed))
+    prior = Prior(K, 100.0, 1.0, 0, int(c.piece[i - 1]), w, 0.0)
+    t1 = refine_table(t0)
+    # the new table lists a far-away decoy curve first: index 0 is no longer this branch
+    decoy = dataclasses.replace(t1.curves[0], speed=t1.curves[0].speed + 1000.0)
+    t2 = dataclasses.replace(t1, curves=[decoy] + list(t1.curves))
+    p = _remap_prior(prior, t2)
+    c1 = t2.curves[1]
+    assert p.curve == 1
+    assert p.piece == int(c1.piece[int(np.searchsorted(c1.stiffness, K)) - 1])
+    assert (p.stiffness, p.variance, p.time, p.speed) == (prior.stiffness, prior.variance,
+                                                         prior.time, prior.speed)

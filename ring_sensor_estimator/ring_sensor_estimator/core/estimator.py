@@ -142,6 +142,7 @@ class StiffnessEstimator:
         self.calibration = calibration
         self.sequence = 0
         self._prior = None
+        self._prior_table = None    # the table the prior's curve/piece refer to
         self._window = None
         self._speed = None          # (stamp, speed, variance) of an external speed reading
         self._apply(self.settings, reset_window=True)
@@ -252,6 +253,12 @@ class StiffnessEstimator:
             e.vibration_amplitude_variance = tone.amplitude_variance
         if tone.ok and table is not None:
             prior = self._prior
+            if prior is not None and self._prior_table is not table:
+                # a new table for the same configuration (the ODE-refined one landing
+                # mid-grip): its curves and monotone pieces may be numbered differently, so
+                # carry the branch history over by locating the prior on the new table
+                prior = self._prior = _remap_prior(prior, table)
+                self._prior_table = table
             if prior is not None and stamp - prior.time > s.prior_timeout:
                 prior = None
             w_inv, var_inv = tone.frequency, tone.frequency_variance
@@ -298,6 +305,7 @@ class StiffnessEstimator:
             clean = not (inv.flags & (FLAG_AMBIGUOUS | FLAG_OUT_OF_RANGE | FLAG_NO_SIGNAL))
             if clean and not (flags & FLAG_TABLE_STALE) and np.isfinite(inv.stiffness_variance):
                 self._prior = inv.prior(stamp, w_inv, rate_now)
+                self._prior_table = table
             if self.grip is not None and np.isfinite(inv.stiffness):
                 g = self.grip.from_stiffness(inv.stiffness, inv.stiffness_variance)
                 flags |= g.flags
@@ -331,6 +339,24 @@ class StiffnessEstimator:
 
     def close(self):
         self.builder.close()
+
+
+def _remap_prior(prior, table):
+    """The prior's (curve, piece) on ``table``: the curve point at the prior's stiffness
+    whose speed is nearest the prior's speed (the branch it was on). Unchanged if no curve
+    covers that stiffness."""
+    best = None
+    for ci, c in enumerate(table.curves):
+        if not (c.stiffness[0] <= prior.stiffness <= c.stiffness[-1]) or len(c.stiffness) < 2:
+            continue
+        i = int(np.clip(np.searchsorted(c.stiffness, prior.stiffness) - 1, 0, len(c.piece) - 1))
+        w = float(np.interp(prior.stiffness, c.stiffness, c.speed))
+        d = abs(w - prior.speed) if np.isfinite(prior.speed) else 0.0
+        if best is None or d < best[0]:
+            best = (d, ci, int(c.piece[i]))
+    if best is None:
+        return prior
+    return dataclasses.replace(prior, curve=best[1], piece=best[2])
 
 
 def chunk_from_arrays(first_sample_index, sample_rate, samples, saturated_count=0, stamp=None,
