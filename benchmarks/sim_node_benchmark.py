@@ -45,7 +45,7 @@ def line(name, measured, target, baseline='', ok=None):
 
 
 class Counter:
-    def __init__(self, node, topic_prefix, all_topics=True):
+    def __init__(self, node, topic_prefix, all_topics=True, wrench=False):
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
         from ring_sensor_msgs.msg import AccelChunk, GroundTruth, MotorState
         rel = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
@@ -60,12 +60,20 @@ class Counter:
         self.t_last = None
         self.motor = 0
         self.truth = 0
+        self.wrench = 0
+        # accel last: the node starts (wait_for_subscribers) once accel is matched, and
+        # the other endpoints of this participant are discovered before it (volatile
+        # topics: what is published before a match is not delivered)
+        if all_topics:
+            node.create_subscription(MotorState, topic_prefix + 'motor_state', self._motor,
+                                     qos_profile_sensor_data)
+            node.create_subscription(GroundTruth, topic_prefix + 'ground_truth', self._truth,
+                                     rel)
+            if wrench:
+                from geometry_msgs.msg import WrenchStamped
+                node.create_subscription(WrenchStamped, topic_prefix + 'handgrip/wrench',
+                                         self._wrench, rel)
         node.create_subscription(AccelChunk, topic_prefix + 'accel', self._accel, rel)
-        if not all_topics:
-            return
-        node.create_subscription(MotorState, topic_prefix + 'motor_state', self._motor,
-                                 qos_profile_sensor_data)
-        node.create_subscription(GroundTruth, topic_prefix + 'ground_truth', self._truth, rel)
 
     def _accel(self, m):
         now = time.monotonic()
@@ -85,6 +93,9 @@ class Counter:
 
     def _truth(self, m):
         self.truth += 1
+
+    def _wrench(self, m):
+        self.wrench += 1
 
 
 def start_node(exe, ros_args, env):
@@ -106,14 +117,32 @@ def stop_node(p):
     p.wait()
 
 
+_EXECUTORS = {}
+
+
 def spin(node, seconds, until=None):
-    import rclpy
+    """Spin ``node`` with its own executor, the node added once (rclpy.spin_once(node)
+    adds and removes the node on every call, which made this subscriber, not the node
+    under test, the bottleneck at a few thousand messages per second)."""
+    from rclpy.executors import SingleThreadedExecutor
+    ex = _EXECUTORS.get(node)
+    if ex is None:
+        ex = _EXECUTORS[node] = SingleThreadedExecutor()
+        ex.add_node(node)
     end = time.monotonic() + seconds
     while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.02)
+        ex.spin_once(timeout_sec=0.02)
         if until is not None and until():
             return True
     return until() if until else True
+
+
+def drop(node):
+    ex = _EXECUTORS.pop(node, None)
+    if ex is not None:
+        ex.remove_node(node)
+        ex.shutdown()
+    node.destroy_node()
 
 
 def rig_baseline(kind, seconds, preset):
@@ -189,9 +218,9 @@ def main():
     total = int(round(T * 10_000))
     print(f'fast mode ({T:g} s simulated, unlimited speed, wait_for_subscribers:=1):')
     for all_topics in (False, True):
-        node.destroy_node()
+        drop(node)
         node = rclpy.create_node('sim_node_benchmark_fast')
-        cnt = Counter(node, '/', all_topics=all_topics)
+        cnt = Counter(node, '/', all_topics=all_topics, wrench=kind == 'ring')
         p = start_node(exe, ['-p', 'clock_mode:=fast', '-p', f'duration:={T}',
                              '-p', 'wait_for_subscribers:=1', *extra], env)
         try:
@@ -205,12 +234,13 @@ def main():
             p.wait(30)
             # drain what DDS already delivered to this process
             seen = -1
-            while seen != cnt.motor + cnt.truth:
-                seen = cnt.motor + cnt.truth
+            while seen != cnt.motor + cnt.truth + cnt.wrench:
+                seen = cnt.motor + cnt.truth + cnt.wrench
                 spin(node, 0.5)
         finally:
             stop_node(p)
-        what = 'accel + motor_state + ground_truth' if all_topics else 'accel only'
+        what = ('accel + motor_state + ground_truth' + (' + handgrip/wrench' if kind == 'ring'
+                                                        else '')) if all_topics else 'accel only'
         if not ok:
             print(f'  subscriber ({what}): only {cnt.samples} of {total} samples received')
             continue
@@ -227,7 +257,10 @@ def main():
             line('  motor_state / ground_truth received', f'{cnt.motor} / {cnt.truth}',
                  f'{total // 100} / {total // 100}', '(motor_state is best effort)',
                  cnt.truth == total // 100)
-    node.destroy_node()
+            if kind == 'ring':
+                line('  handgrip/wrench received', str(cnt.wrench), str(total // 100), '',
+                     cnt.wrench == total // 100)
+    drop(node)
     rclpy.shutdown()
     return 0
 
