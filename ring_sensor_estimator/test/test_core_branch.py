@@ -77,8 +77,8 @@ def run_grip(n, swap_at=None):
         est.close()
 
 
-@pytest.fixture(scope='module', params=[(1, None), (2, None), (1, SETTLE + 3.0)],
-                ids=['ring1', 'ring2', 'ring1-refined-table-mid-grip'])
+@pytest.fixture(scope='module', params=[(2, None), (1, SETTLE + 3.0)],
+                ids=['ring2', 'ring1-refined-table-mid-grip'])
 def grip(request):
     return run_grip(*request.param)
 

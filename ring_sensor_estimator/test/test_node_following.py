@@ -2,10 +2,13 @@
 events must not rebuild the estimator's table or reset it (core side:
 test_core_configure.py)."""
 
+import signal
+
 from rcl_interfaces.msg import ParameterEvent
 from ring_sensor_msgs.msg import StiffnessEstimate
 
 from node_helpers import RING2, Recorder, ros_args, set_parameters, wait_for
+from test_node_shutdown import stop_during_rebuild
 
 
 def test_source_event_with_identical_values_keeps_table(ros_process, rclpy_node):
@@ -29,3 +32,5 @@ def test_source_event_with_identical_values_keeps_table(ros_process, rclpy_node)
     assert sum(e.valid for e in after) >= 0.9 * len(after)
     assert 'following /ring_node' not in est.output(), est.output()
     assert ring.alive() and est.alive()
+    # and Ctrl-C (SIGINT to the group) during the rebuild a real change causes: clean exit
+    stop_during_rebuild(rclpy_node, est, ests, signal.SIGINT)
