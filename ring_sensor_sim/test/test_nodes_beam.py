@@ -88,6 +88,12 @@ def test_beam_preset_levels_and_ground_truth(ros_process, rclpy_node):
         return any(p.name == 'beam_levels' and not p.running and p.elapsed >= 130.0
                    for p in progress.msgs)
     wait_for(rclpy_node, done, 60.0, 'end of the beam_levels schedule')
+    # ground_truth (20 Hz) may trail the 10 Hz progress on a busy machine: wait until it
+    # has reached the end of the schedule too
+    t_end = min(stamp_s(p.header.stamp) for p in progress.msgs
+                if p.name == 'beam_levels' and not p.running and p.elapsed >= 130.0)
+    wait_for(rclpy_node, lambda: stamp_s(truth.msgs[-1].header.stamp) >= t_end - 0.05, 30.0,
+             'ground_truth up to the end of the schedule')
     spin_for(rclpy_node, 0.3)
     seq = np.array([m.sequence for m in truth.msgs])
     assert np.all(np.diff(seq) == 1), (np.nonzero(np.diff(seq) != 1), seq[np.nonzero(np.diff(seq) != 1)[0]], len(seq))
@@ -215,10 +221,11 @@ def test_services_start_stop_reset(ros_process, rclpy_node):
         times=[0.0, 1.0, 0.5], stiffness=[500.0, 600.0, 700.0]))
     assert not bad.success and 'times' in bad.message
     ok = call(rclpy_node, LoadSchedule, f'{NODE}/load_schedule', LoadSchedule.Request(
-        times=[0.0, 1.0], stiffness=[1000.0, 2000.0], interpolation=1, hold_last=1.0,
+        times=[0.0, 4.0], stiffness=[1000.0, 2000.0], interpolation=1, hold_last=1.0,
         start=True))
-    assert ok.success and ok.duration == pytest.approx(2.0), ok.message
-    wait_for(rclpy_node, lambda: truth.msgs[-1].stiffness > 1400.0, 10.0, 'the ramp')
+    assert ok.success and ok.duration == pytest.approx(5.0), ok.message
+    # a 4 s ramp (1 s of wall time at 4x): the stop lands inside it even on a busy machine
+    wait_for(rclpy_node, lambda: truth.msgs[-1].stiffness > 1200.0, 10.0, 'the ramp')
     assert call(rclpy_node, Trigger, f'{NODE}/stop', Trigger.Request()).success
     spin_for(rclpy_node, 0.5)
     held = truth.msgs[-1].stiffness
