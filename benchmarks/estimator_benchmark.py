@@ -81,7 +81,9 @@ def bench_crb(trials):
 
 
 # -------------------------------------------------------- helpers: simulation
-def simulate(ex, times, nfl_values, duration, seed=0, interpolation='linear', settle=1.0):
+def simulate(ex, times, nfl_values, duration, seed=0, interpolation='linear', settle=2.0):
+    # settle: the data start after the motor's spin-up from rest (the estimator flags the
+    # first window + 5.3 spin-up time constants after sample 0: 1.36 s on ring #2)
     ring = ex.ring
     sim = Simulator(ex.configuration(nfl_values[0]), sample_rate=FS)
     sim.advance(int(settle * FS))
