@@ -133,8 +133,8 @@ node = rclpy.create_node('slow_reader')
 qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                  reliability=ReliabilityPolicy.RELIABLE)
 n = {'accel': 0, 'truth': 0}
-node.create_subscription(AccelChunk, '/accel', lambda m: n.__setitem__('accel', n['accel'] + 1), qos)
-node.create_subscription(GroundTruth, '/ground_truth',
+node.create_subscription(AccelChunk, '/lag/accel', lambda m: n.__setitem__('accel', n['accel'] + 1), qos)
+node.create_subscription(GroundTruth, '/lag/ground_truth',
                          lambda m: n.__setitem__('truth', n['truth'] + 1), qos)
 want_accel, want_truth = int(sys.argv[1]), int(sys.argv[2])
 print('ready', flush=True)
@@ -158,7 +158,10 @@ def test_fast_mode_loses_nothing_to_a_lagging_reliable_reader(ros_process, rclpy
     import subprocess
     import sys
     from rosgraph_msgs.msg import Clock
-    T, lag = 40.0, 30.0            # s simulated; the reader is frozen for the first `lag` s
+    # s simulated; the reader is frozen for the first `lag` s (more than the 20 s the old
+    # 2000-message history held) and then has 50 s simulated (5 s wall) to catch up before
+    # the node finishes and its writers go away
+    T, lag = 80.0, 30.0
     script = tmp_path / 'slow_reader.py'
     script.write_text(_SLOW_READER)
     reader = subprocess.Popen([sys.executable, str(script), str(int(T * 20)), str(int(T * 100))],
@@ -166,7 +169,10 @@ def test_fast_mode_loses_nothing_to_a_lagging_reliable_reader(ros_process, rclpy
     try:
         assert reader.stdout.readline().strip() == 'ready'
         clock = Recorder(rclpy_node, Clock, '/clock', RELIABLE)
+        # A private namespace: wait_for_subscribers must count this reader, not an /accel
+        # reader of an earlier test whose discovery entry has not expired yet.
         proc = ros_process('ring_sensor_sim', 'ring_node', ros_args=[
+            '-r', '__ns:=/lag',
             '-p', 'clock_mode:=fast', '-p', f'duration:={T}', '-p', 'wait_for_subscribers:=1',
             '-p', 'max_real_time_factor:=10.0'])
         wait_for(rclpy_node, lambda: len(clock) > 0, 30.0, 'streaming (reader matched)')
