@@ -182,5 +182,89 @@ def spin_until(node, predicate, timeout, executor=None):
     return bool(predicate())
 
 
+# ---------------------------------------------------------------------------------------
+# rclpy test-client helpers shared by the node tests of every package (real processes over
+# DDS). Package-specific ones live in <pkg>/test/*_helpers.py and import these.
+try:
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                          reliability=ReliabilityPolicy.RELIABLE)
+    BEST_EFFORT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                             reliability=ReliabilityPolicy.BEST_EFFORT)
+except ImportError:  # pragma: no cover - ROS-free test runs
+    RELIABLE = BEST_EFFORT = None
+
+
+def stamp_s(stamp):
+    """builtin_interfaces/Time -> seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class Recorder:
+    """Keeps every message of one topic with its receive time."""
+
+    def __init__(self, node, msg_type, topic, qos=None):
+        self.msgs = []
+        self.rx = []          # receive time [s], ROS (system) clock of the test node
+        self._clock = node.get_clock()
+        self.sub = node.create_subscription(msg_type, topic, self._cb,
+                                            RELIABLE if qos is None else qos)
+
+    def _cb(self, msg):
+        self.msgs.append(msg)
+        self.rx.append(self._clock.now().nanoseconds * 1e-9)
+
+    def __len__(self):
+        return len(self.msgs)
+
+
+def call(node, srv_type, name, request, timeout=15.0):
+    """Call a service and return the response (fails the test on timeout)."""
+    cli = node.create_client(srv_type, name)
+    assert cli.wait_for_service(timeout_sec=timeout), f'service {name} not available'
+    fut = cli.call_async(request)
+    assert spin_until(node, fut.done, timeout), f'service {name} did not answer'
+    node.destroy_client(cli)
+    return fut.result()
+
+
+def set_parameters(node, target, values, atomic=False):
+    """Set parameters of node ``target`` (e.g. '/beam_node') through its SetParameters
+    (what ``ros2 param set`` calls) or SetParametersAtomically service; returns results."""
+    from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+    from rclpy.parameter import Parameter
+
+    params = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+    if atomic:
+        req = SetParametersAtomically.Request(parameters=params)
+        return [call(node, SetParametersAtomically, f'{target}/set_parameters_atomically',
+                     req).result]
+    req = SetParameters.Request(parameters=params)
+    return list(call(node, SetParameters, f'{target}/set_parameters', req).results)
+
+
+def get_parameters(node, target, names):
+    """Values of ``names`` of node ``target`` through its GetParameters service."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    req = GetParameters.Request(names=list(names))
+    resp = call(node, GetParameters, f'{target}/get_parameters', req)
+    return [parameter_value_to_python(v) for v in resp.values]
+
+
+def wait_for(node, predicate, timeout, what):
+    assert spin_until(node, predicate, timeout), f'timed out after {timeout} s waiting for {what}'
+
+
+def spin_for(node, seconds):
+    import rclpy
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.02)
+
+
 # Make the helpers importable as ``from conftest import spin_until`` in tests.
 sys.modules.setdefault('ring_sensor_conftest', sys.modules[__name__])
