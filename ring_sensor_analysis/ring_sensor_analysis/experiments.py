@@ -153,10 +153,8 @@ def run_beam(number, out_dir, overwrite=False, compression='zstd', levels=None,
                                      stiffness=cfg.stiffness, damping=cfg.damping)
                 mw.write_chunk(ch, prog)
                 bar.update()
-    except BaseException:
-        writer.close()
-        raise
-    writer.close()
+    finally:
+        writer.close()      # a complete bag even when interrupted
     bar.close()
     return writer.path
 
@@ -192,10 +190,8 @@ def run_motor(out_dir, overwrite=False, compression='zstd', voltages=MOTOR_VOLTA
                                      damping=math.nan)
                 mw.write_chunk(ch, prog)
                 bar.update()
-    except BaseException:
-        writer.close()
-        raise
-    writer.close()
+    finally:
+        writer.close()      # a complete bag even when interrupted
     bar.close()
     return writer.path
 
@@ -235,10 +231,8 @@ def run_ring(number, out_dir, overwrite=False, compression='zstd', preroll=2.0, 
         for ch in rig.run(duration):
             mw.write_chunk(ch, configuration=rig.configuration)
             bar.update()
-    except BaseException:
-        writer.close()
-        raise
-    writer.close()
+    finally:
+        writer.close()      # a complete bag even when interrupted
     bar.close()
     return writer.path
 

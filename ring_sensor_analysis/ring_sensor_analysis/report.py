@@ -101,8 +101,10 @@ def write(ctx, path, elapsed):
         T.add('free current at 1.5 V [mA] (Table 5)', THESIS['table5_free_current_mA'][0],
               _f(1e3 * m15['free_current'], '{:.1f}'), _f(1e3 * mp.free_current(1.5), '{:.1f}'),
               _pct(1e3 * m15['free_current'], THESIS['table5_free_current_mA'][0]),
-              'free current = nu w / Kt with Table 4\'s nu = 1.71e-8 N m s/rad; 15 mA would need '
-              'nu = 2.0e-8; the thesis does not say how it got 15 mA (datasheet: 17.5 mA)')
+              f'free current = nu w / Kt with Table 4\'s nu = {mp.viscous_friction:.3g} N m s/rad; '
+              f'{THESIS["table5_free_current_mA"][0]:g} mA would need nu = '
+              f'{1e-3 * THESIS["table5_free_current_mA"][0] * mp.torque_constant / mp.free_speed(1.5):.2g}; '
+              'the thesis does not say how it got 15 mA (datasheet: 17.5 mA)')
         T.add('stall current at 1.5 V [mA] (Table 5, Fig. 13)', THESIS['table5_stall_current_mA'][0],
               _f(1e3 * m15['stall_current'], '{:.1f}'), _f(1e3 * mp.stall_current(1.5), '{:.1f}'),
               _pct(1e3 * m15['stall_current'], THESIS['table5_stall_current_mA'][0]),
